@@ -66,7 +66,14 @@ def test_fault_injected_by_frame_raises_the_alarm_seen_by_candump(
             subprocess.run(
                 ["cansend", vcan0, f"{inject.frame_id:03X}#{data.hex().upper()}"], check=True
             )
-            _wait_for(diag_out, '"raised"', 120)
+            try:
+                _wait_for(diag_out, '"raised"', 120)
+            except AssertionError as exc:  # say what the service and the plant said
+                plant_err = (tmp_path / "plant.err").read_text()[-2000:]
+                raise AssertionError(
+                    f"{exc}\n--- diagnose stderr:\n{diag_err.read_text()[-3000:]}"
+                    f"\n--- winch-plant stderr:\n{plant_err}"
+                ) from None
             time.sleep(3.0)  # a few GW_Alarm repetitions
         finally:
             diag.send_signal(signal.SIGTERM)
