@@ -55,8 +55,17 @@ def load_dbc(path: Path | str | None = None) -> Database:
     would only complain about is rejected up front, with the file named.
     """
     dbc_path = Path(path) if path is not None else default_dbc_path()
+    if dbc_path.is_dir():
+        raise DbcError(f"{dbc_path}: is a directory, not a DBC file")
     if not dbc_path.is_file():
         raise DbcError(f"DBC file not found: {dbc_path}")
+    try:
+        with dbc_path.open("rb") as fh:
+            head = fh.read(1 << 16)
+    except OSError as exc:
+        raise DbcError(f"{dbc_path}: cannot read it: {exc.strerror or exc}") from None
+    if b"\x00" in head:
+        raise DbcError(f"{dbc_path}: not a text file (it holds NUL bytes); is this the DBC?")
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error")
@@ -64,10 +73,16 @@ def load_dbc(path: Path | str | None = None) -> Database:
     except Warning as exc:
         raise DbcError(f"{dbc_path}: cantools warns: {exc}") from exc
     except Exception as exc:  # cantools raises several unrelated types on parse errors
-        raise DbcError(f"{dbc_path}: {exc}") from exc
+        raise DbcError(f"{dbc_path}: {_printable(str(exc))}") from exc
     if not isinstance(db, Database):
         raise DbcError(f"{dbc_path}: not a CAN database")
     return db
+
+
+def _printable(text: str, limit: int = 300) -> str:
+    """``text`` safe for a terminal: control characters shown as '?', at most ``limit``."""
+    clean = "".join(c if c.isprintable() else "?" for c in text)
+    return clean if len(clean) <= limit else clean[:limit] + "…"
 
 
 @functools.cache

@@ -13,7 +13,6 @@ unknown name or an invalid value raises ``PlantError`` with the reason.
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -24,6 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 from pywinch import _core
+from pywinch.textfile import TextFileError, load_toml
 
 __all__ = [
     "FAULTS",
@@ -128,16 +128,11 @@ def _check_params(values: Mapping[str, object], source: str) -> dict[str, float]
     return out
 
 
-def _read_toml(path: Path) -> dict[str, Any]:
+def _read_toml(path: Path, what: str) -> dict[str, Any]:
     try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise PlantError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise PlantError(f"{path}: is a directory") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise PlantError(f"{path}: not valid TOML: {exc}") from None
+        return load_toml(path, what)
+    except TextFileError as exc:
+        raise PlantError(str(exc)) from None
     except OSError as exc:
         raise PlantError(f"{path}: cannot read: {exc.strerror}") from None
 
@@ -145,7 +140,7 @@ def _read_toml(path: Path) -> dict[str, Any]:
 def load_params(path: str | Path) -> dict[str, float]:
     """Parameter overrides from a TOML file: a ``[params]`` table or top-level keys."""
     p = Path(path)
-    data = _read_toml(p)
+    data = _read_toml(p, "parameter file")
     table = data.get("params", data)
     if not isinstance(table, dict):
         raise PlantError(f"{p}: [params] must be a table of name = value")
@@ -354,7 +349,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     elif not path.exists():
         shipped = ", ".join(list_scenarios())
         raise PlantError(f"{name_or_path}: no such scenario file (shipped: {shipped})")
-    data = _read_toml(path)
+    data = _read_toml(path, "scenario file")
     src = str(path)
     unknown = set(data) - _SCENARIO_KEYS
     if unknown:

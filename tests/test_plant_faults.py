@@ -142,5 +142,5 @@ def test_bad_parameters_are_refused_clearly(tmp_path: Path) -> None:
         load_params(path)
     path.write_text("[params]\nm_pl = 40.0\nR_s = 6.0\n")
     assert load_params(path) == {"m_pl": 40.0, "R_s": 6.0}
-    with pytest.raises(PlantError, match="no such file"):
+    with pytest.raises(PlantError, match="no such parameter file"):
         load_params(tmp_path / "missing.toml")

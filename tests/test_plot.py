@@ -210,4 +210,4 @@ def test_bad_names_are_one_line_errors(
 
 def test_missing_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["plot", str(tmp_path / "nope.log")]) == 2
-    assert "nope.log: no such log file" in capsys.readouterr().err
+    assert "nope.log: no such file" in capsys.readouterr().err

@@ -27,6 +27,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <string>
 #include <toml++/toml.h>
 #include <vector>
@@ -112,6 +113,12 @@ std::string toml_string(const std::string& file, const std::string& what, const 
 }
 
 toml::table parse_toml(const std::string& file) {
+  std::error_code ec;
+  const auto status = std::filesystem::status(file, ec);
+  if (!std::filesystem::exists(status)) throw UsageError(file + ": no such file");
+  if (std::filesystem::is_directory(status)) {
+    throw UsageError(file + ": is a directory, not a TOML file");
+  }
   try {
     return toml::parse_file(file);
   } catch (const toml::parse_error& e) {

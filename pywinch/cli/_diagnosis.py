@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,6 +20,7 @@ from pywinch.diagnosis.mapping import BusAdapter, MappingError, SignalMap, parse
 from pywinch.diagnosis.model import WinchModel, nominal_model
 from pywinch.diagnosis.residuals import GENERATORS
 from pywinch.diagnosis.service import DiagnosisSession
+from pywinch.textfile import TextFileError, load_toml
 
 __all__ = ["DiagnosisConfig", "add_design_arguments", "build_session", "load_config"]
 
@@ -70,12 +70,9 @@ def load_config(path: str | None) -> DiagnosisConfig:
         return DiagnosisConfig(nominal_model())
     p = Path(path)
     try:
-        with p.open("rb") as fh:
-            data: dict[str, Any] = tomllib.load(fh)
-    except FileNotFoundError:
-        raise CliError(f"{p}: no such config file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise CliError(f"{p}: not valid TOML: {exc}") from None
+        data: dict[str, Any] = load_toml(p, "config file")
+    except TextFileError as exc:
+        raise CliError(str(exc)) from None
     unknown = set(data) - _CONFIG_KEYS
     if unknown:
         raise CliError(

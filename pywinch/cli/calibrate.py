@@ -15,7 +15,7 @@ import sys
 from collections.abc import Iterable
 from pathlib import Path
 
-from pywinch.cli._common import CliError, add_dbc_argument, print_json_record
+from pywinch.cli._common import CliError, add_dbc_argument, check_log_path, print_json_record
 from pywinch.cli._diagnosis import load_config
 from pywinch.dbc import DbcError, load_dbc
 from pywinch.diagnosis.calibration import calibrate, library_design, write_calibration
@@ -69,17 +69,22 @@ def run(args: argparse.Namespace) -> int:
     if not args.mtbfa_hours > 0 or not args.delta > 0 or args.window < 5:
         raise CliError("--mtbfa-hours and --delta must be > 0, --window >= 5")
     for log in args.logs:
-        if not Path(log).is_file():
-            raise CliError(f"{log}: no such log file")
+        check_log_path(log)
     try:
         db = load_dbc(args.dbc)
     except DbcError as exc:
         raise CliError(str(exc)) from None
     design = library_design()  # every generator, so any design can use the file
     model = load_config(args.config).model
-    runs: list[Iterable[tuple[float, int, bytes]]] = [
-        list(frames_from_log(log)) for log in args.logs
-    ]
+    runs: list[Iterable[tuple[float, int, bytes]]] = []
+    for log in args.logs:
+        try:
+            frames = list(frames_from_log(log))
+        except OSError as exc:
+            raise CliError(f"{log}: {exc.strerror or exc}") from None
+        if not frames:
+            raise CliError(f"{log}: no CAN data frames in this log")
+        runs.append(frames)
     try:
         report = calibrate(
             db,

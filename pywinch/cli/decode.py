@@ -16,14 +16,13 @@ import sys
 from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, TextIO
 
 from cantools.database.can import Database, Message
 from cantools.database.namedsignalvalue import NamedSignalValue
 
 from pywinch.canerror import CAN_ERR_FLAG, describe_error_frame
-from pywinch.cli._common import CliError, add_dbc_argument, print_json_record
+from pywinch.cli._common import CliError, add_dbc_argument, check_log_path, print_json_record
 from pywinch.dbc import load_dbc
 from pywinch.logfile import LogEntry, read_log
 
@@ -298,11 +297,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
 def _entries(args: argparse.Namespace) -> Iterator[LogEntry]:
     source = args.file
     if source != "-":
-        path = Path(source)
-        if not path.exists():
-            raise CliError(f"{source}: no such file")
-        if path.is_dir():
-            raise CliError(f"{source}: is a directory, not a log file")
+        check_log_path(source)
     try:
         entries = read_log(source)
         first = next(entries, None)

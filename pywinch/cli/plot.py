@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pywinch.cli._common import CliError
+from pywinch.cli._common import CliError, check_log_path
 from pywinch.cli._diagnosis import add_design_arguments, build_session
 from pywinch.cli.replay import run_replay
 from pywinch.diagnosis.service import frames_from_log
@@ -82,9 +82,7 @@ def _output(args: argparse.Namespace, log: Path) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     """Replay the log, draw the figure, write it; exit status 0."""
-    log = Path(args.log)
-    if not log.is_file():
-        raise CliError(f"{log}: no such log file")
+    log = check_log_path(args.log)
     out = _output(args, log)
     if not args.dpi > 0:
         raise CliError("--dpi must be > 0")

@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
-from pywinch.cli._common import CliError, print_json_record
+from pywinch.cli._common import CliError, check_log_path, print_json_record
 from pywinch.cli._diagnosis import add_design_arguments, build_session
 from pywinch.diagnosis.alarms import AlarmEvent
 from pywinch.diagnosis.bulk import candump_arrays
@@ -141,6 +141,7 @@ def run_replay(args: argparse.Namespace) -> ReplayResult:
         raise CliError("--time-scale must be > 0")
     session, _ = build_session(args, record=True)
     problems = LogProblems()
+    check_log_path(args.log)
     try:
         size = os.path.getsize(args.log)
     except OSError as exc:

@@ -9,15 +9,14 @@ threshold) is produced by ``pywinch calibrate`` and shipped as
 
 from __future__ import annotations
 
-import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from pywinch.diagnosis.residuals import GENERATORS
+from pywinch.textfile import TextFileError, load_json, load_toml
 
 __all__ = [
     "Calibration",
@@ -62,11 +61,9 @@ class DiagnosisDesign:
 
 def _read_json(path: Path) -> dict[str, Any]:
     try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise DesignError(f"{path}: no such design file") from None
-    except json.JSONDecodeError as exc:
-        raise DesignError(f"{path}: not valid JSON: {exc}") from None
+        data = load_json(path, "design file")
+    except TextFileError as exc:
+        raise DesignError(str(exc)) from None
     if not isinstance(data, dict):
         raise DesignError(f"{path}: the design must be a JSON object")
     return data
@@ -138,14 +135,9 @@ def load_calibration(path: str | Path | None = None) -> Calibration:
     """Load a calibration TOML file (``pywinch calibrate -o``)."""
     p = Path(path) if path is not None else default_calibration_path()
     try:
-        with p.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise DesignError(
-            f"{p}: no such calibration file (make one with pywinch calibrate)"
-        ) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise DesignError(f"{p}: not valid TOML: {exc}") from None
+        data = load_toml(p, "calibration file", " (make one with pywinch calibrate)")
+    except TextFileError as exc:
+        raise DesignError(str(exc)) from None
     try:
         window = int(data["window"])
         hours = float(data["mtbfa_hours"])

@@ -9,9 +9,10 @@ service imports. The default design, for the sensors of eq. 4.1, ships as packag
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
+
+from pywinch.textfile import TextFileError, load_json
 
 __all__ = [
     "SCHEMA",
@@ -100,8 +101,8 @@ def load_design(path: str | Path | None = None) -> dict[str, Any]:
     """Load and validate a design file (default: the packaged one)."""
     source = Path(path) if path is not None else default_design_path()
     try:
-        design: dict[str, Any] = json.loads(source.read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise DesignError(f"{source}: {exc}") from exc
+        design: dict[str, Any] = load_json(source, "design file")
+    except TextFileError as exc:
+        raise DesignError(str(exc)) from None
     validate_design(design)
     return design
