@@ -72,3 +72,26 @@ def shuffle_pairs(frames: list[Frame], every: int, rng: np.random.Generator) -> 
         if j < len(out):
             out[k], out[j] = out[j], out[k]
     return out
+
+
+def stall(frames: list[Frame], t0: float, length: float, catch_up: float) -> list[Frame]:
+    """Every node's frames from t0 on held up for ``length`` s and then sent in order as fast
+    as the sender catches up (``catch_up`` s per second of plant time; 0: one burst), as a
+    virtual winch or a gateway whose computer stalled delivers them: late, none lost."""
+    return [
+        (max(t, t0 + length + (t - t0) * catch_up) if t >= t0 else t, fid, data)
+        for t, fid, data in frames
+    ]
+
+
+def assert_residuals_as_in(result: ReplayResult, frames: list[Frame], after: float) -> None:
+    """Every window mean after ``after`` within 1 % of a healthy σ of the run on ``frames``."""
+    sigma = {r: c.sigma for r, c in load_calibration().residuals.items()}
+    reference = {round(w.time, 3): w.raw for w in run(frames, record=True).windows}
+    compared = 0
+    for w in result.windows:
+        if w.time > after and round(w.time, 3) in reference:
+            for r, value in w.raw.items():
+                assert abs(value - reference[round(w.time, 3)][r]) < 0.01 * sigma[r], (w.time, r)
+                compared += 1
+    assert compared > 100

@@ -16,9 +16,10 @@ from pywinch.diagnosis.decoder import BlockDecoder, MessageDecoder
 from pywinch.diagnosis.design import load_calibration, load_design
 from pywinch.diagnosis.filters import DerivativeFilter, FilterBank
 from pywinch.diagnosis.residuals import GENERATORS
-from pywinch.diagnosis.service import Frame, ReplayResult, replay
+from pywinch.diagnosis.service import replay
 from tests.diagnosis_support import (
     ONSETS,
+    assert_residuals_as_in,
     drop_ids,
     healthy_frames,
     plant_frames,
@@ -298,19 +299,6 @@ def test_the_residual_bank_filter_call_is_lfilter_bit_for_bit(
     assert empty_y.shape == (rows, 0) and np.array_equal(same, zi)  # no samples, no change
 
 
-def _assert_residuals_as_in(result: ReplayResult, frames: list[Frame], after: float) -> None:
-    """Every window mean after ``after`` within 1 % of a healthy σ of the run on ``frames``."""
-    sigma = {r: c.sigma for r, c in load_calibration().residuals.items()}
-    reference = {round(w.time, 3): w.raw for w in run(frames, record=True).windows}
-    compared = 0
-    for w in result.windows:
-        if w.time > after and round(w.time, 3) in reference:
-            for r, value in w.raw.items():
-                assert abs(value - reference[round(w.time, 3)][r]) < 0.01 * sigma[r], (w.time, r)
-                compared += 1
-    assert compared > 100
-
-
 @pytest.mark.parametrize("node", ["DrumEncoder_Position", "Bearing1_Displacement"])
 def test_a_node_back_after_an_outage_is_aligned_to_its_own_tick(node: str) -> None:
     """A same-rate node silent for 0.5 s and back: its first frame comes after its tick's
@@ -320,7 +308,7 @@ def test_a_node_back_after_an_outage_is_aligned_to_its_own_tick(node: str) -> No
     fid = DB.get_message_by_name(node).frame_id
     result = run(drop_ids(frames, fid, 5.0, 5.5), record=True)
     assert raised(result) == []
-    _assert_residuals_as_in(result, frames, after=7.0)
+    assert_residuals_as_in(result, frames, after=7.0)
 
 
 @pytest.mark.parametrize("lead", [0.02, 0.5])
@@ -348,4 +336,4 @@ def test_frames_delayed_past_the_timeout_do_not_skew_their_stream() -> None:
     delayed = [*rest[:at], *[(5.05, fid, data) for _, fid, data in held], *rest[at:]]
     result = run(delayed, record=True)
     assert raised(result) == []
-    _assert_residuals_as_in(result, frames, after=7.0)
+    assert_residuals_as_in(result, frames, after=7.0)

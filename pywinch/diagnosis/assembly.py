@@ -10,11 +10,17 @@ frames around it, so a sample waits for the next depth frame. A stream silent fo
 its timeout (derived from its cycle time) is LOST: its value is held with that quality and
 the residuals that need it are suspended by the pipeline.
 
+The timeout is counted in drive samples, not in timestamp seconds: a stream is LOST at a
+sample when the drive has gone on for more than the timeout's worth of ticks without it.
+Frames that all arrive late together (a stalled gateway computer, a bus that delivered a
+burst) are then late, not lost, and nothing waits for ever on a node that died.
+
 Nothing is silently mixed in: every value carries a quality per sample.
 """
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -78,9 +84,17 @@ class _Stream:
     # (payload, quality, timestamp of the frame or of the one held)
     queue: deque[tuple[int, int, float]] = field(default_factory=deque)
     # after an outage: the drive sample the first frame back belongs to (samples before it
-    # are LOST for this stream)
+    # that the queue does not cover are LOST for this stream), and the frames since then,
+    # which join the queue when that sample is emitted
     resync_index: int | None = None
+    rejoin: deque[tuple[int, int, float]] = field(default_factory=deque)
     emitted_payload: int | None = None  # drive group: the payload of the last sample
+    timeout_ticks: int = 10  # the timeout in drive samples
+    # same-rate and depth: the drive sample completed last when its last frame arrived;
+    # drive group: the sample index of its last frame's tick (-1: none yet)
+    heard_index: int = -1
+    # same-rate: samples emitted LOST since its last frame (delayed frames of those are stale)
+    owed: int = 0
 
     def counter(self, payload: int) -> int:
         return (payload >> self.counter_start) & ((1 << self.counter_bits) - 1)
@@ -123,6 +137,7 @@ class SampleAssembler:
             raise ValueError("time_scale must be > 0")
         self.streams: dict[str, _Stream] = {}
         self.by_id: dict[int, _Stream] = {}
+        drive_cycle = cycle_time_s(db.get_message_by_name(DRIVE_GROUP[0])) or 0.001
         for name in (*DRIVE_GROUP, *SAME_RATE, *SLOW):
             msg = db.get_message_by_name(name)
             start, bits = _counter_layout(msg)
@@ -133,6 +148,7 @@ class SampleAssembler:
             stream = _Stream(
                 msg, start, bits, timeout=timeout / time_scale, cycle=cycle / time_scale
             )
+            stream.timeout_ticks = round(timeout / drive_cycle)
             self.streams[name] = stream
             self.by_id[msg.frame_id] = stream
         self.dt = cycle_time_s(db.get_message_by_name(DRIVE_GROUP[0])) or 0.001
@@ -195,22 +211,21 @@ class SampleAssembler:
         if name in DRIVE_GROUP:
             self._push_drive(stream, name, counter, payload, timestamp)
         else:
-            if self._lost(stream) and stream.last_time is not None:
+            if stream.last_time is not None and (stream.owed or self._lost(stream)):
                 # Back after a silence. If the counter simply goes on (and the silence was
                 # shorter than the counter's range), the frames were delayed, not lost: keep
-                # counting. Otherwise it is an outage: count afresh, and the samples before
-                # this frame stay LOST.
+                # counting; those of samples that went out without them are stale. Otherwise
+                # it is an outage: count afresh, and the samples before this frame stay LOST.
                 modulus = 1 << stream.counter_bits
                 quiet = timestamp - stream.last_time
                 delayed = stream.next_counter == counter and quiet < modulus * stream.cycle
                 if not delayed:
                     stream.next_counter = None
-                    stream.resync_index = self._completed - 1
-            elif stream.last_time is None and self._lost(stream):
-                # The first frame of a stream that samples were already emitted without (it
-                # was judged LOST from an earlier frame of another node, e.g. a sensor node
-                # that boots after the drive): it joins at its own tick's sample.
-                stream.resync_index = self._completed - 1
+                    self._resync(stream)
+            elif stream.last_time is None and stream.owed:
+                # The first frame of a stream that samples were already emitted without (a
+                # sensor node that boots after the drive): it joins at its own tick's sample.
+                self._resync(stream)
             gap = stream.gap(counter)
             if gap < 0:
                 self.stats.invalid += 1
@@ -219,15 +234,35 @@ class SampleAssembler:
             if gap:
                 self.stats.lost += gap
                 self.stats.lost_by_message[name] += gap
+            stream.heard_index = self._completed - 1
+            if stream.owed and name not in SLOW:
+                # Delayed: the first ``owed`` ticks since its last frame went out without it
+                # (LOST there); this frame is stale if its tick is one of them, else only the
+                # ticks after them are missing.
+                if gap + 1 <= stream.owed:
+                    stream.owed -= gap + 1
+                    self.stats.invalid += 1
+                    self.stats.invalid_by_reason["stale"] += 1
+                    stream.next_counter = (counter + 1) % (1 << stream.counter_bits)
+                    stream.last_payload = payload
+                    stream.last_time = timestamp
+                    return
+                gap -= stream.owed
+                stream.owed = 0
+            elif stream.resync_index == self._completed - 1 and stream.rejoin:
+                # Joining after an outage, a second frame before any drive sample came: the
+                # earlier ones are older ticks (a burst after the silence); this is the tick's.
+                self._drop_stale(stream.rejoin, len(stream.rejoin))
             if name in SLOW:
                 self._depth.append((self._completed - 1, timestamp, payload))
             else:
+                queue = stream.queue if stream.resync_index is None else stream.rejoin
                 for k in range(gap):  # lost frames, bridged linearly to this one
                     bridged = _interpolate(
                         stream.message, stream.last_payload, payload, (k + 1) / (gap + 1)
                     )
-                    stream.queue.append((bridged, FILLED, timestamp - (gap - k) * stream.cycle))
-                stream.queue.append((payload, FRESH, timestamp))
+                    queue.append((bridged, FILLED, timestamp - (gap - k) * stream.cycle))
+                queue.append((payload, FRESH, timestamp))
             stream.next_counter = (counter + 1) % (1 << stream.counter_bits)
         stream.last_payload = payload
         stream.last_time = timestamp
@@ -237,11 +272,18 @@ class SampleAssembler:
     ) -> None:
         modulus = 1 << self._drive_bits
         if self._drive_next is not None and all(self._lost(self.streams[n]) for n in DRIVE_GROUP):
-            # The drive was silent past its timeout: its counter says nothing about the
-            # ticks missed; start counting afresh (the samples of the outage were LOST).
-            self._drive_next = None
-            self._partial.clear()
-            self._partial_time.clear()
+            # The drive was silent past its timeout. If its counter simply goes on and the
+            # silence was shorter than the counter's range, the frames were delayed (a stall
+            # of the bus or of this computer): keep counting. Otherwise the counter says
+            # nothing about the ticks missed; start counting afresh.
+            heard = [t for n in DRIVE_GROUP if (t := self.streams[n].last_time) is not None]
+            quiet = timestamp - max(heard) if heard else math.inf
+            if not (counter == self._drive_next and quiet < modulus * stream.cycle):
+                self._drive_next = None
+                self._partial.clear()
+                self._partial_time.clear()
+                for n in DRIVE_GROUP:  # members not heard since count from here
+                    self.streams[n].heard_index = self._completed - 1
         if self._drive_next is not None:
             ahead = (counter - self._drive_next) % modulus
             if ahead >= modulus // 2 or name in self._partial.get(counter, {}):
@@ -251,14 +293,48 @@ class SampleAssembler:
         entry = self._partial.setdefault(counter, {})
         self._partial_time.setdefault(counter, timestamp)
         entry[name] = payload
-        present = set(entry) | {n for n in DRIVE_GROUP if self._lost(self.streams[n])}
+        stream.heard_index = max(stream.heard_index, self._tick_index(counter))
+        present = set(entry) | {n for n in DRIVE_GROUP if self._drive_member_lost(n, counter)}
         if present >= set(DRIVE_GROUP):
             self._complete_drive(counter)
 
+    def _resync(self, stream: _Stream) -> None:
+        """A same-rate stream back after an outage: its tick's frames follow its drive
+        frames, so this first frame belongs to the drive sample completed last before it.
+        The frames queued before the outage still belong to the samples they were queued
+        for; samples between those and this one are LOST."""
+        self._drop_stale(stream.rejoin, len(stream.rejoin))  # a rejoin that never landed
+        stream.resync_index = self._completed - 1
+        stream.owed = 0
+
+    def _drop_stale(self, queue: deque[tuple[int, int, float]], n: int) -> None:
+        for _ in range(min(n, len(queue))):
+            queue.popleft()
+            self.stats.invalid += 1
+            self.stats.invalid_by_reason["stale"] += 1
+
+    def _tick_index(self, counter: int) -> int:
+        """The sample index the drive's tick ``counter`` will have."""
+        if self._drive_next is None:
+            return self._completed
+        return self._completed + (counter - self._drive_next) % (1 << self._drive_bits)
+
+    def _drive_member_lost(self, name: str, counter: int) -> bool:
+        """A frame of the drive's tick ``counter`` came, and drive message ``name`` has sent
+        nothing for more than its timeout in ticks before it."""
+        s = self.streams[name]
+        return self._tick_index(counter) - s.heard_index > s.timeout_ticks
+
     def _lost(self, stream: _Stream) -> bool:
-        """Silent past its timeout (a stream never heard counts from the first frame)."""
+        """Silent past its timeout in timestamp seconds (a stream never heard counts from
+        the first frame): the sensor-lost status, and the start of an outage."""
         last = stream.last_time if stream.last_time is not None else self._t0
         return last is not None and self._now - last > stream.timeout
+
+    def _silent_ticks(self, stream: _Stream) -> bool:
+        """The drive has completed more than the stream's timeout in samples since its last
+        frame (or since the start): samples without it are LOST, not waited for."""
+        return self._completed - 1 - stream.heard_index > stream.timeout_ticks
 
     def _complete_drive(self, counter: int) -> None:
         modulus = 1 << self._drive_bits
@@ -279,7 +355,7 @@ class SampleAssembler:
                     values[name] = (entry[name], FRESH)
                     s.next_counter = (c + 1) % modulus
                 else:
-                    quality = LOST if self._lost(s) else FILLED
+                    quality = LOST if self._drive_member_lost(name, counter) else FILLED
                     payload = s.emitted_payload
                     if quality == FILLED:
                         self.stats.lost += 1
@@ -308,25 +384,26 @@ class SampleAssembler:
         """Bracketing depth payloads and weight at sample k (time t), or None to wait."""
         while self._depth and self._depth[0][0] <= k:
             self._depth_prev = self._depth.popleft()
-        # LOST decisions use the sample's time, not the latest frame's, so that they are the
-        # same whether samples are emitted frame by frame (live) or in chunks (offline).
-        timeout = self.streams[SLOW[0]].timeout
+        # LOST decisions count drive samples (the timeout in ticks), so that they depend on
+        # the order of the frames only: the same live and offline, and a stall that delays
+        # every node alike loses nothing.
+        ticks = self.streams[SLOW[0]].timeout_ticks
+        done = self._completed - 1
         if self._depth_prev is None:
             if self._depth:
                 return (self._depth[0][2], self._depth[0][2], 0.0, HELD)
-            silent = t - (self._t0 if self._t0 is not None else t) > timeout
-            return (0, 0, 0.0, LOST) if silent else None
-        k0, t0, p0 = self._depth_prev
+            return (0, 0, 0.0, LOST) if done > ticks else None
+        k0, _, p0 = self._depth_prev
         if self._depth:
-            k1, t1, p1 = self._depth[0]
-            if t1 - t0 > timeout:  # an outage between two frames: held, then LOST
-                return (p0, p0, 0.0, LOST if t - t0 > timeout else HELD)
+            k1, _, p1 = self._depth[0]
+            if k1 - k0 > ticks:  # an outage between two frames: held, then LOST
+                return (p0, p0, 0.0, LOST if k - k0 > ticks else HELD)
             w = 0.0 if k1 <= k0 else (k - k0) / (k1 - k0)
             return (p0, p1, w, FRESH if k == k0 else HELD)
-        if t - t0 > timeout:
-            return (p0, p0, 0.0, LOST)
         if k == k0:
             return (p0, p0, 0.0, FRESH)
+        if done - k0 > ticks:  # silent: held, then LOST (its next frame, if any, is late)
+            return (p0, p0, 0.0, LOST if k - k0 > ticks else HELD)
         return None
 
     def _emit_ready(self, flush: bool) -> None:
@@ -344,24 +421,22 @@ class SampleAssembler:
                         self.stats.invalid_by_reason["stale"] += 1
             same: dict[str, tuple[int, int]] = {}
             for name, s, _, _ in self._same_out:
+                if s.queue:
+                    continue  # frames queued before any outage meet their samples first
                 if s.resync_index is not None:
-                    # Back after an outage. A tick's frames follow its drive frames, so the
-                    # first frame back belongs to the drive sample completed last before it
-                    # (as the depth's frames do); samples before that one are LOST. If that
-                    # sample went out already (LOST: its frame came after it), the frames of
-                    # samples gone out are dropped, so that the stream meets its own ticks.
+                    # Back after an outage (see _resync). Samples before the one its first
+                    # frame back belongs to are LOST. If that sample went out already (LOST:
+                    # its frame came after it), the frames of samples gone out are dropped,
+                    # so that the stream meets its own ticks.
                     if k < s.resync_index:
                         same[name] = (s.last_payload, LOST)  # still in the outage here
                         continue
-                    for _ in range(min(k - s.resync_index, len(s.queue))):
-                        s.queue.popleft()
-                        self.stats.invalid += 1
-                        self.stats.invalid_by_reason["stale"] += 1
+                    self._drop_stale(s.rejoin, k - s.resync_index)
+                    s.queue, s.rejoin = s.rejoin, s.queue
                     s.resync_index = None
-                if s.queue:
-                    continue
-                last = s.last_time if s.last_time is not None else self._t0
-                if last is not None and t - last > s.timeout:
+                    if s.queue:
+                        continue
+                if self._silent_ticks(s):
                     same[name] = (s.last_payload, LOST)
                 elif flush:
                     same[name] = (s.last_payload, FILLED)
@@ -382,6 +457,8 @@ class SampleAssembler:
             for name, s, payloads, qualities in self._same_out:
                 if same and name in same:
                     payload, quality = same[name]
+                    if quality == LOST and s.resync_index is None:
+                        s.owed += 1  # its frame of this tick, if it comes, is stale
                 else:
                     payload, quality, _ = s.queue.popleft()
                 payloads.append(payload)

@@ -253,13 +253,14 @@ def assemble_clean(db: Database, fa: FrameArrays, ignore_ids: set[int]) -> Block
         return None
     msg = db.get_message_by_name(SLOW[0])
     _, bits = _counter_layout(msg)
-    timeout = stream_timeout(cycle_time_s(msg) or 0.01, bits)
-    if len(dt) > 1 and np.diff(dt).max() > timeout:
-        return None  # a depth outage: the frame path marks it LOST
     # The drive sample each depth frame arrived in: the last one completed before it (the
-    # assembler interpolates over sample indices).
+    # assembler interpolates over sample indices, and counts its timeout in them).
     done = np.maximum.reduce([streams[name][2] for name in DRIVE_GROUP])
     dk = np.searchsorted(done, dpos, side="left") - 1
+    drive_cycle = cycle_time_s(db.get_message_by_name(DRIVE_GROUP[0])) or 0.001
+    ticks = round(stream_timeout(cycle_time_s(msg) or 0.01, bits) / drive_cycle)
+    if dk[0] > ticks or (len(dk) > 1 and np.diff(dk).max() > ticks):
+        return None  # a depth outage: the frame path marks it LOST
     dec = MessageDecoder(msg).decode(dpay)
     k = np.arange(n)
     idx = np.searchsorted(dk, k, side="right") - 1
