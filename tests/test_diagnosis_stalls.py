@@ -113,3 +113,36 @@ def test_the_lost_quality_is_what_the_residuals_see_during_a_dead_node() -> None
     assert block is not None
     q = block.quality["Bearing2_Displacement"]
     assert (q[:4990] != LOST).all() and (q[5001:] == LOST).all()
+
+
+def test_a_bus_gone_silent_is_reported_by_the_status_frame() -> None:
+    """Every node stops (the drive powered down, the gateway still on the bus): with no
+    frame to advance the clock, the live loop runs it on, and GW_Status says which sensors
+    are lost, instead of "ok" for ever."""
+    import can
+
+    from pywinch.diagnosis.service import run_live
+
+    frames = list(healthy_frames(1.0))
+    channel = "pywinch-test-silent-bus"
+    sender = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
+    observer = can.Bus(interface="virtual", channel=channel)
+    service_bus = can.Bus(interface="virtual", channel=channel)
+    for t, fid, data in frames:  # plant timestamps: not the wall clock's base
+        sender.send(can.Message(timestamp=t, arbitration_id=fid, data=data, is_extended_id=False))
+    live = session()
+    status_msg = DB.get_message_by_name("GW_Status")
+    try:
+        run_live(live, service_bus, listen_only=False, duration=1.0)
+        statuses = []
+        while (msg := observer.recv(timeout=0)) is not None:
+            if msg.arbitration_id == status_msg.frame_id:
+                statuses.append(status_msg.decode(bytes(msg.data)))
+    finally:
+        for bus in (sender, observer, service_bus):
+            bus.shutdown()
+    assert live.diag.assembler.stats.frames == len(frames)
+    last = statuses[-1]
+    assert isinstance(last, dict)
+    assert last["gw_state"] == "degraded"
+    assert last["gw_sensors_lost"] == 0b1111111  # all seven sensor messages

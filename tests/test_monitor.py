@@ -136,6 +136,38 @@ def test_monitor_once_prints_a_snapshot(capsys: pytest.CaptureFixture[str]) -> N
         assert r in out
 
 
+def test_monitor_shows_a_bus_gone_silent_as_sensors_lost(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """Half a second of frames, then nothing: the snapshot a second later says SENSOR LOST
+    for every sensor, not a healthy bus frozen at its last values."""
+    import can
+
+    from tests.diagnosis_support import healthy_frames
+
+    channel = f"pywinch-monitor-silent-{uuid.uuid4().hex[:8]}"
+    sender = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
+
+    def send_then_stop() -> None:
+        time.sleep(0.3)  # the monitor is listening
+        for t, fid, data in healthy_frames(0.5):
+            sender.send(
+                can.Message(timestamp=t, arbitration_id=fid, data=data, is_extended_id=False)
+            )
+
+    thread = threading.Thread(target=send_then_stop)
+    thread.start()
+    try:
+        rc = main(["monitor", "-i", "virtual", "-c", channel, "--once", "--duration", "1.5"])
+    finally:
+        thread.join()
+        sender.shutdown()
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "SENSOR LOST" in out
+    assert out.count(" LOST") >= 7  # the lamp and the seven sensor messages
+
+
 def test_monitor_errors_are_one_line(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["monitor", "-c", "x", "-i", "virtual", "--duration", "0"]) == 2
     assert "--duration must be > 0" in capsys.readouterr().err

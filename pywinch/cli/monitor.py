@@ -88,6 +88,8 @@ def pump(bus: can.BusABC, session: DiagnosisSession, counter: BusCounter, wait: 
         if msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
             continue
         session.push(msg.timestamp, msg.arbitration_id, data)
+    if n == 0:
+        session.idle()  # a silent bus shows as lost sensors
     session.step()
     return n
 

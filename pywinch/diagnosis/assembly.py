@@ -505,6 +505,12 @@ class SampleAssembler:
             lst3.clear()
         return block
 
+    def advance(self, now: float) -> None:
+        """The clock goes on without frames (live, nothing received): the sensor-lost
+        status sees a bus gone silent. Samples do not depend on it."""
+        if self._t0 is not None:
+            self._now = max(self._now, now)
+
     @property
     def samples_completed(self) -> int:
         """Drive samples completed so far (the index the next one will have)."""

@@ -137,10 +137,12 @@ class DiagnosisSession:
         self.sent: deque[tuple[float, OutFrame]] = deque(maxlen=_SENT_KEPT)
         self.sent_count: Counter[str] = Counter()
         self.now = 0.0
+        self.heard_at = time.monotonic()  # when the last frame was pushed (for ``idle``)
         self.adapter: BusAdapter | None = None  # a vendor bus mapped onto the contract
 
     def push(self, timestamp: float, frame_id: int, data: bytes) -> list[AlarmEvent]:
         """One frame; returns the alarm events it caused."""
+        self.heard_at = time.monotonic()
         if self.adapter is not None:
             events: list[AlarmEvent] = []
             for t, fid, d in self.adapter.translate(timestamp, frame_id, data):
@@ -162,6 +164,12 @@ class DiagnosisSession:
         windows = self.diag.process(flush=flush)
         events = self.alarms.update(windows[-1].time if windows else self.now)
         return windows, events
+
+    def idle(self) -> None:
+        """Live, nothing received just now: run the frames' clock on by the time since the
+        last frame (whatever the timestamps' base: the kernel's clock, a log's), so that
+        nodes silent since then count as lost in the status (GW_Status, the monitor)."""
+        self.diag.assembler.advance(self.now + (time.monotonic() - self.heard_at))
 
     def due(self, now: float | None = None) -> list[OutFrame]:
         """Gateway frames due now (the caller sends them, unless listen-only)."""
@@ -312,6 +320,8 @@ def run_live(
         usable = msg is not None and not (
             msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id
         )
+        if not usable:
+            session.idle()
         if msg is not None and usable:
             n += 1
             for ev in session.push(msg.timestamp, msg.arbitration_id, bytes(msg.data)):
