@@ -405,3 +405,24 @@ def test_pywinch_plant_over_udp_multicast_in_a_network_namespace() -> None:
     _check_counters(_decode_all(frames))
     assert result["summary"]["ticks"] == 1000
     assert result["summary"]["frames_sent"] == len(frames)
+
+
+def test_the_tick_loop_asks_for_a_tight_timer_slack() -> None:
+    """The thread that runs the tick loop has 1 ns of timer slack, not the kernel's default
+    50 µs (which showed as 50 µs more wake-up lateness at p50)."""
+    import ctypes
+
+    from pywinch.cli.plant import _tight_timer_slack
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    seen: list[int] = []
+
+    def loop_thread() -> None:
+        _tight_timer_slack()
+        seen.append(libc.prctl(30, 0, 0, 0, 0))  # PR_GET_TIMERSLACK
+
+    thread = threading.Thread(target=loop_thread)
+    thread.start()
+    thread.join()
+    assert seen == [1]
+    assert libc.prctl(30, 0, 0, 0, 0) != 1  # per thread: this one keeps its own

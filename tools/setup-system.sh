@@ -8,6 +8,8 @@
 #   xz-utils                             - unpacking the SUNDIALS source
 #   can-utils                            - candump/cansend/canplayer for the vcan tests and users
 #   tmux                                 - the headless 80x24 terminal of the pywinch monitor test
+#   rt-tests                             - cyclictest, the floor benchmarks/plant_realtime.py
+#                                          compares the plant's real-time loop with
 #   qemu-system-x86 linux-image-<arch> busybox-static kmod iproute2
 #                                        - the vcan VM (tools/vcan-vm, virtme-ng)
 #   python3-venv python3-dev             - only if the python3 on PATH cannot make a venv or
@@ -21,7 +23,7 @@ case "$arch" in
   *) echo "setup-system: no vcan VM recipe for architecture $arch" >&2; exit 1 ;;
 esac
 
-wanted=(build-essential cmake libeigen3-dev libtomlplusplus-dev xz-utils can-utils tmux "$qemu_pkg"
+wanted=(build-essential cmake libeigen3-dev libtomlplusplus-dev xz-utils can-utils tmux rt-tests "$qemu_pkg"
         "linux-image-$arch" busybox-static kmod iproute2)
 
 if ! python3 - <<'PY' 2>/dev/null

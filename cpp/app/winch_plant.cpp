@@ -20,6 +20,7 @@
 #include <sched.h>
 #include <signal.h>
 #include <sys/mman.h>
+#include <sys/prctl.h>
 #include <time.h>
 
 #include <algorithm>
@@ -340,6 +341,11 @@ int run(const Options& opt) {
   } catch (const wc::SocketError& e) {
     std::fprintf(stderr, "winch-plant: error: %s\n", e.what());
     return 1;
+  }
+  // The kernel may defer a normal thread's timer by up to its slack (50 us by default) to
+  // batch wake-ups; a 1 ms tick wants it woken on time (measured: lateness p50 -50 us).
+  if (::prctl(PR_SET_TIMERSLACK, 1UL, 0UL, 0UL, 0UL) != 0) {
+    std::fprintf(stderr, "winch-plant: warning: timer slack not set: %s\n", std::strerror(errno));
   }
   if (opt.rt) request_rt();
 

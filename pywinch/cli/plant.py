@@ -161,6 +161,14 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     parser.set_defaults(func=run)
 
 
+def _tight_timer_slack() -> None:
+    """The kernel may defer a normal thread's timer by up to its slack (50 µs by default)
+    to batch wake-ups; the tick loop wants its thread woken on time (measured: lateness p50
+    down by about 50 µs). Per thread: called by the thread that runs the loop."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(29, ctypes.c_ulong(1), ctypes.c_ulong(0), ctypes.c_ulong(0), ctypes.c_ulong(0))
+
+
 def _request_rt(log: TextIO, prog: str) -> None:
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(_RT_PRIORITY))
@@ -242,6 +250,8 @@ def serve(
     dt = node.tick_s / opts.time_scale if paced else 0.0
     max_ticks = round(opts.duration / node.tick_s) if opts.duration is not None else None
     _print_events(node, opts, out)
+    if paced:
+        _tight_timer_slack()  # PR_SET_TIMERSLACK (29): 1 ns
     t0 = time.monotonic()
     next_report = t0 + opts.report
     behind_reported = False
