@@ -426,3 +426,32 @@ def test_the_tick_loop_asks_for_a_tight_timer_slack() -> None:
     thread.join()
     assert seen == [1]
     assert libc.prctl(30, 0, 0, 0, 0) != 1  # per thread: this one keeps its own
+
+
+def test_simulate_log_decodes_to_the_plant_recording(tmp_path: Path) -> None:
+    """`pywinch simulate` → candump log → cantools decode gives, for every sensor frame,
+    the measurements `pywinch.plant.simulate` records for the same scenario and seed (the
+    recording is already quantised to the DBC's resolution), fault onset included."""
+    from pywinch.plant import MEASUREMENTS, simulate
+
+    out = tmp_path / "run.log"
+    assert main(["simulate", "current_sensor_bias", "-o", str(out), "--duration", "15.5"]) == 0
+    recording = simulate("current_sensor_bias", duration=15.5)
+    tick = float(recording.time[1] - recording.time[0])
+    index = {round(float(t) / tick): k for k, t in enumerate(recording.time)}
+    compared = Counter[str]()
+    for m in can.LogReader(str(out)):
+        msg = DB.get_message_by_frame_id(m.arbitration_id)
+        if not any(s.name in MEASUREMENTS for s in msg.signals):
+            continue
+        k = index[round(m.timestamp / tick)]
+        decoded = msg.decode(bytes(m.data))
+        assert isinstance(decoded, dict)
+        for name, value in decoded.items():
+            if name in MEASUREMENTS:
+                assert isinstance(value, int | float)
+                expected = recording.measurement(name)[k]
+                assert value == pytest.approx(expected, rel=1e-12, abs=1e-9), (m, name)
+                compared[name] += 1
+    assert set(compared) == set(MEASUREMENTS)
+    assert compared["i_a"] == 15_500 and compared["z_pl"] == 1_550
