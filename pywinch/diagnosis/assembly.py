@@ -161,11 +161,11 @@ class SampleAssembler:
         # samples not yet emitted
         self._ready: deque[tuple[int, float, dict[str, tuple[int, int]], bool]] = deque()
         self._completed = 0  # drive samples completed so far (the next sample's index)
-        # Slow frames: (index of the drive sample completed when it arrived, time, payload).
+        # Slow frames: (index of the drive sample completed when it arrived, payload).
         # Interpolating over sample indices, not timestamps, keeps the depth on the drive's
         # sample grid however the frames' timestamps jitter (a software host, a busy bus).
-        self._depth: deque[tuple[int, float, int]] = deque()
-        self._depth_prev: tuple[int, float, int] | None = None
+        self._depth: deque[tuple[int, int]] = deque()
+        self._depth_prev: tuple[int, int] | None = None
         self._now = 0.0
         self._t0: float | None = None
         self._out_time: list[float] = []
@@ -254,7 +254,7 @@ class SampleAssembler:
                 # earlier ones are older ticks (a burst after the silence); this is the tick's.
                 self._drop_stale(stream.rejoin, len(stream.rejoin))
             if name in SLOW:
-                self._depth.append((self._completed - 1, timestamp, payload))
+                self._depth.append((self._completed - 1, payload))
             else:
                 queue = stream.queue if stream.resync_index is None else stream.rejoin
                 for k in range(gap):  # lost frames, bridged linearly to this one
@@ -380,8 +380,8 @@ class SampleAssembler:
             self._partial_time.pop(c, None)
 
     # ---- output ------------------------------------------------------------------------
-    def _slow_value(self, k: int, t: float) -> tuple[int, int, float, int] | None:
-        """Bracketing depth payloads and weight at sample k (time t), or None to wait."""
+    def _slow_value(self, k: int) -> tuple[int, int, float, int] | None:
+        """Bracketing depth payloads and weight at sample k, or None to wait."""
         while self._depth and self._depth[0][0] <= k:
             self._depth_prev = self._depth.popleft()
         # LOST decisions count drive samples (the timeout in ticks), so that they depend on
@@ -391,11 +391,11 @@ class SampleAssembler:
         done = self._completed - 1
         if self._depth_prev is None:
             if self._depth:
-                return (self._depth[0][2], self._depth[0][2], 0.0, HELD)
+                return (self._depth[0][1], self._depth[0][1], 0.0, HELD)
             return (0, 0, 0.0, LOST) if done > ticks else None
-        k0, _, p0 = self._depth_prev
+        k0, p0 = self._depth_prev
         if self._depth:
-            k1, _, p1 = self._depth[0]
+            k1, p1 = self._depth[0]
             if k1 - k0 > ticks:  # an outage between two frames: held, then LOST
                 return (p0, p0, 0.0, LOST if k - k0 > ticks else HELD)
             w = 0.0 if k1 <= k0 else (k - k0) / (k1 - k0)
@@ -443,7 +443,7 @@ class SampleAssembler:
                     self.stats.late += 1
                 else:
                     return  # wait for this stream's frame of the tick
-            slow = self._slow_value(k, t)
+            slow = self._slow_value(k)
             if slow is None:
                 if not flush:
                     return
