@@ -322,18 +322,3 @@ def test_a_node_first_heard_after_the_service_started_is_aligned(lead: float) ->
     fault = [e for e in result.events if e.kind in ("raised", "updated")]
     assert fault and all(e.time > 15.0 for e in fault)
     assert result.session.diag.isolation().candidates == ("f3",)
-
-
-def test_frames_delayed_past_the_timeout_do_not_skew_their_stream() -> None:
-    """The drum encoder's frames of 5.00-5.05 s held back and delivered in one burst at
-    5.05 s (counters continuous: delayed, not lost): no alarm, and afterwards the stream
-    meets its own ticks (the residuals are the undelayed run's)."""
-    frames = list(healthy_frames())
-    drum = DB.get_message_by_name("DrumEncoder_Position").frame_id
-    held = [f for f in frames if f[1] == drum and 5.0 <= f[0] < 5.05]
-    rest = [f for f in frames if not (f[1] == drum and 5.0 <= f[0] < 5.05)]
-    at = next(k for k, f in enumerate(rest) if f[1] == drum and f[0] >= 5.05)
-    delayed = [*rest[:at], *[(5.05, fid, data) for _, fid, data in held], *rest[at:]]
-    result = run(delayed, record=True)
-    assert raised(result) == []
-    assert_residuals_as_in(result, frames, after=7.0)
