@@ -90,6 +90,9 @@ class Signal(StrEnum):
     alarm_candidates = "alarm_candidates"
     alarm_cusum_exceeded = "alarm_cusum_exceeded"
     alarm_residuals_fired = "alarm_residuals_fired"
+    alarm_held = "alarm_held"
+    alarm_ack_storm = "alarm_ack_storm"
+    alarm_acks_refused = "alarm_acks_refused"
     ack_mask = "ack_mask"
     ack_counter = "ack_counter"
     i_a = "i_a"
@@ -138,14 +141,17 @@ class Signal(StrEnum):
     stats_late_p50 = "stats_late_p50"
     stats_frames_sent = "stats_frames_sent"
     stats_rx_frames = "stats_rx_frames"
+    stats_cmd_accepted = "stats_cmd_accepted"
     stats_work_p99 = "stats_work_p99"
     stats_late_p99 = "stats_late_p99"
+    stats_cmd_not_allowed = "stats_cmd_not_allowed"
     stats_faults_active = "stats_faults_active"
     stats_overruns = "stats_overruns"
     stats_work_max = "stats_work_max"
     stats_late_max = "stats_late_max"
     stats_send_errors = "stats_send_errors"
     stats_rx_ignored = "stats_rx_ignored"
+    stats_cmd_refused = "stats_cmd_refused"
 
 
 class CmdRun(IntEnum):
@@ -305,6 +311,9 @@ SIGNALS: Final[dict[Message, tuple[Signal, ...]]] = {
         Signal.alarm_candidates,
         Signal.alarm_cusum_exceeded,
         Signal.alarm_residuals_fired,
+        Signal.alarm_held,
+        Signal.alarm_ack_storm,
+        Signal.alarm_acks_refused,
     ),
     Message.GW_ACK: (
         Signal.ack_mask,
@@ -377,14 +386,17 @@ SIGNALS: Final[dict[Message, tuple[Signal, ...]]] = {
         Signal.stats_late_p50,
         Signal.stats_frames_sent,
         Signal.stats_rx_frames,
+        Signal.stats_cmd_accepted,
         Signal.stats_work_p99,
         Signal.stats_late_p99,
+        Signal.stats_cmd_not_allowed,
         Signal.stats_faults_active,
         Signal.stats_overruns,
         Signal.stats_work_max,
         Signal.stats_late_max,
         Signal.stats_send_errors,
         Signal.stats_rx_ignored,
+        Signal.stats_cmd_refused,
     ),
 }
 #: The rolling counter of each message that has one.
