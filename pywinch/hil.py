@@ -83,10 +83,16 @@ def load_run_scenario(scenario: str | None, params_file: str | None) -> Scenario
 
 
 def build_node(
-    sc: Scenario, *, allow_fault_injection: bool = False, stop_on_alarm: bool = False
+    sc: Scenario,
+    *,
+    allow_fault_injection: bool = False,
+    stop_on_alarm: bool = False,
+    allow_commands: bool = False,
 ) -> _core.PlantNode:
     """The C++ node for a scenario; a :class:`~pywinch.errors.UsageError` for what the core
-    rejects."""
+    rejects. HIL_FaultInject frames are acted on only with ``allow_fault_injection``,
+    HIL_Command frames only with ``allow_commands`` (otherwise both are counted and
+    ignored)."""
     try:
         faults = [e.spec() for e in sc.faults]
         return _core.PlantNode(
@@ -97,6 +103,7 @@ def build_node(
             faults,
             allow_fault_injection,
             stop_on_alarm,
+            allow_commands,
         )
     except ValueError as exc:
         raise UsageError(f"scenario {sc.name}: {exc}") from exc

@@ -170,9 +170,9 @@ def test_plant_on_virtual_bus_sends_every_message_at_its_cycle_time() -> None:
     assert stats["sent_per_message"] == dict(counts)
     # The statistics pages in turn, the last page-1 frame knowing the ticks before it.
     pages = [int(r["stats_page"]) for r in decoded["HIL_PlantStats"]]
-    assert pages == [k % 6 for k in range(10)]
+    assert pages == [k % 7 for k in range(10)]
     tick_pages = [r for r in decoded["HIL_PlantStats"] if int(r["stats_page"]) == 1]
-    assert [int(r["stats_ticks"]) for r in tick_pages] == [200, 800]
+    assert [int(r["stats_ticks"]) for r in tick_pages] == [200, 900]
 
 
 def _depths(frames: Iterable[can.Message]) -> list[float]:
@@ -224,7 +224,7 @@ def _status(frames: list[tuple[int, bytes]]) -> list[dict[str, Any]]:
 
 
 def test_commands_run_stop_and_duplicates() -> None:
-    node = _core.PlantNode({}, 0, False, {"kind": "hold"}, [])
+    node = _core.PlantNode({}, 0, False, {"kind": "hold"}, [], allow_commands=True)
     _run_ticks(node, 200)
     run = _frame("HIL_Command", cmd_run=1, cmd_profile=2, cmd_counter=1, cmd_speed_setpoint=0.5,
                  cmd_depth_setpoint=0.0, cmd_payload_mass=0.0)  # fmt: skip
@@ -260,7 +260,8 @@ def test_gateway_alarm(stop_on_alarm: bool) -> None:
     node.take_events()
     alarm = _frame("GW_Alarm", alarm_counter=0, alarm_latched=1, alarm_acknowledged=0,
                    alarm_severity=2, alarm_isolation=1, alarm_candidates=1 << 4,
-                   alarm_cusum_exceeded=1, alarm_residuals_fired=1)  # fmt: skip
+                   alarm_cusum_exceeded=1, alarm_residuals_fired=1, alarm_held=0,
+                   alarm_ack_storm=0, alarm_acks_refused=0)  # fmt: skip
     for _ in range(3):
         assert node.handle_frame(alarm[0], False, alarm[1]) == "accepted"
         _run_ticks(node, 100)

@@ -1,8 +1,8 @@
 // winch-plant: the virtual winch as a real-time SocketCAN process.
 //
 //   winch-plant --channel vcan0 [--scenario FILE] [--params FILE] [--fd] [--time-scale X]
-//               [--duration S] [--allow-fault-injection] [--stop-on-alarm] [--rt]
-//               [--report S]
+//               [--duration S] [--allow-fault-injection] [--allow-commands]
+//               [--stop-on-alarm] [--rt] [--report S]
 //
 // The node logic (what is sent when, what received frames do, statistics) is HilNode
 // (cpp/sim/hil_node.hpp), shared with `pywinch plant`; this file is the host: option and
@@ -73,13 +73,15 @@ void usage(std::FILE* out) {
       "                           of real time; 0 = as fast as possible)\n"
       "  --duration S             stop after S seconds of plant time (default: run until signalled)\n"
       "  --allow-fault-injection  act on %s frames (otherwise counted and ignored)\n"
+      "  --allow-commands         act on %s frames: run, stop, set-points (otherwise counted\n"
+      "                           and ignored; set-points beyond the plant's limits are refused)\n"
       "  --stop-on-alarm          a latched, unacknowledged %s brings the winch to a\n"
       "                           controlled stop (%s %s)\n"
       "  --rt                     ask for SCHED_FIFO (priority %d) and mlockall\n"
       "  --report S               print a status line every S wall-clock seconds (default 0: off)\n"
       "  --version                print the pywinch and SUNDIALS versions\n"
       "  --list-frames            print the DBC frames this plant sends (id, length, name, cycle)\n",
-      wc::msg::HIL_FaultInject::name, wc::msg::GW_Alarm::name, wc::sig::drive_state,
+      wc::msg::HIL_FaultInject::name, wc::msg::HIL_Command::name, wc::msg::GW_Alarm::name, wc::sig::drive_state,
       wc::label(wc::val::DriveState::fault_stop), kRtPriority);
 }
 
@@ -222,12 +224,12 @@ int run(const Options& opt) {
   const long max_ticks = opt.duration >= 0 ? std::lround(opt.duration / tick) : -1;
   std::fprintf(stderr,
                "winch-plant: %s (%s), scenario %s, tick %g ms, time scale %g%s, fault injection "
-               "%s, stop on alarm %s\n",
+               "%s, commands %s, stop on alarm %s\n",
                opt.channel.c_str(), opt.fd ? "CAN FD frames" : "classical CAN",
                scenario_name.c_str(), 1e3 * tick, opt.time_scale,
                paced ? "" : " (as fast as possible)",
                opt.node.allow_fault_injection ? "allowed" : "off",
-               opt.node.stop_on_alarm ? "on" : "off");
+               opt.node.allow_commands ? "allowed" : "off", opt.node.stop_on_alarm ? "on" : "off");
   print_events(node);
 
   int status = 0;
@@ -348,7 +350,7 @@ int run(const Options& opt) {
 
 int main(int argc, char** argv) {
   enum { kChannel = 1000, kScenario, kParams, kFd, kTimeScale, kDuration, kAllowFi,
-         kStopOnAlarm, kRt, kReport, kVersion, kListFrames, kHelp };
+         kAllowCommands, kStopOnAlarm, kRt, kReport, kVersion, kListFrames, kHelp };
   static const option long_opts[] = {
       {"channel", required_argument, nullptr, kChannel},
       {"scenario", required_argument, nullptr, kScenario},
@@ -357,6 +359,7 @@ int main(int argc, char** argv) {
       {"time-scale", required_argument, nullptr, kTimeScale},
       {"duration", required_argument, nullptr, kDuration},
       {"allow-fault-injection", no_argument, nullptr, kAllowFi},
+      {"allow-commands", no_argument, nullptr, kAllowCommands},
       {"stop-on-alarm", no_argument, nullptr, kStopOnAlarm},
       {"rt", no_argument, nullptr, kRt},
       {"report", required_argument, nullptr, kReport},
@@ -383,6 +386,7 @@ int main(int argc, char** argv) {
           if (opt.duration <= 0) throw UsageError("--duration must be > 0 s");
           break;
         case kAllowFi: opt.node.allow_fault_injection = true; break;
+        case kAllowCommands: opt.node.allow_commands = true; break;
         case kStopOnAlarm: opt.node.stop_on_alarm = true; break;
         case kRt: opt.rt = true; break;
         case kReport:

@@ -24,7 +24,8 @@ namespace {
 
 ws::NodeConfig make_config(const py::dict& params, const py::object& seed, bool noise,
                            const py::dict& profile, const std::vector<wp::FaultSpec>& faults,
-                           bool allow_fault_injection, bool stop_on_alarm) {
+                           bool allow_fault_injection, bool stop_on_alarm,
+                           bool allow_commands) {
   ws::NodeConfig cfg;
   cfg.params = pywinch::bindings::params_from_dict(params);
   cfg.seed = pywinch::bindings::seed(seed);
@@ -34,6 +35,7 @@ ws::NodeConfig make_config(const py::dict& params, const py::object& seed, bool 
   cfg.faults = faults;
   cfg.options.allow_fault_injection = allow_fault_injection;
   cfg.options.stop_on_alarm = stop_on_alarm;
+  cfg.options.allow_commands = allow_commands;
   return cfg;
 }
 
@@ -54,9 +56,9 @@ class PyNode {
  public:
   PyNode(const py::dict& params, const py::object& seed, bool noise, const py::dict& profile,
          const std::vector<wp::FaultSpec>& faults, bool allow_fault_injection,
-         bool stop_on_alarm)
+         bool stop_on_alarm, bool allow_commands)
       : node_(make_config(params, seed, noise, profile, faults, allow_fault_injection,
-                          stop_on_alarm)) {}
+                          stop_on_alarm, allow_commands)) {}
 
   py::list tick() {
     const std::vector<ws::CanFrame>* frames = nullptr;
@@ -150,6 +152,14 @@ class PyNode {
     d["rx_by_result"] = rx;
     d["rx_per_message"] = rx_msg;
     d["rx_dropped"] = s.rx_dropped;
+    py::dict cmd;
+    cmd["received"] = s.commands.received;
+    cmd["accepted"] = s.commands.accepted;
+    cmd["not_allowed"] = s.commands.not_allowed;
+    cmd["out_of_range"] = s.commands.out_of_range;
+    cmd["rejected"] = s.commands.rejected;
+    cmd["duplicate"] = s.commands.duplicate;
+    d["commands"] = cmd;
     return d;
   }
 
@@ -171,10 +181,10 @@ void bind_node(py::module_& m) {
   py::class_<PyNode>(m, "PlantNode",
                      "The virtual winch as a CAN node (cpp/sim/hil_node.hpp), transport-free.")
       .def(py::init<const py::dict&, const py::object&, bool, const py::dict&,
-                    const std::vector<wp::FaultSpec>&, bool, bool>(),
+                    const std::vector<wp::FaultSpec>&, bool, bool, bool>(),
            py::arg("params"), py::arg("seed"), py::arg("noise"), py::arg("profile"),
            py::arg("faults"), py::arg("allow_fault_injection") = false,
-           py::arg("stop_on_alarm") = false)
+           py::arg("stop_on_alarm") = false, py::arg("allow_commands") = false)
       .def("tick", &PyNode::tick,
            "Step one tick; the frames due now as (id, is_extended, data), lowest id first.")
       .def("handle_frame", &PyNode::handle_frame, py::arg("id"), py::arg("is_extended"),
@@ -205,6 +215,16 @@ void bind_node(py::module_& m) {
         const auto& a = n.node_.plant().measurements();
         return std::vector<double>(a.begin(), a.end());
       })
+      .def_property_readonly("command_limits",
+                             [](const PyNode& n) {
+                               const ws::CommandLimits& l = n.node_.command_limits();
+                               py::dict d;
+                               d["min_depth"] = l.min_depth;
+                               d["max_depth"] = l.max_depth;
+                               d["max_speed"] = l.max_speed;
+                               d["max_payload_mass"] = l.max_payload_mass;
+                               return d;
+                             })
       .def_property_readonly("active_faults",
                              [](const PyNode& n) { return n.node_.plant().active_faults(); })
       .def_static("fault_inject_frame",

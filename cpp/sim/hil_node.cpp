@@ -97,6 +97,7 @@ const char* rx_result_name(RxResult r) {
     case RxResult::out_of_range: return "out of range";
     case RxResult::not_allowed: return "fault injection not allowed";
     case RxResult::rejected: return "rejected by the plant";
+    case RxResult::command_not_allowed: return "commands not allowed";
   }
   return "?";
 }
@@ -145,7 +146,8 @@ std::uint64_t NodeStats::rx_ignored() const {
          rx_by_result[static_cast<int>(RxResult::wrong_length)] +
          rx_by_result[static_cast<int>(RxResult::out_of_range)] +
          rx_by_result[static_cast<int>(RxResult::not_allowed)] +
-         rx_by_result[static_cast<int>(RxResult::rejected)];
+         rx_by_result[static_cast<int>(RxResult::rejected)] +
+         rx_by_result[static_cast<int>(RxResult::command_not_allowed)];
 }
 
 // ---- the node -------------------------------------------------------------------------------
@@ -175,6 +177,17 @@ HilNode::HilNode(const NodeConfig& config) : config_(config) {
   stats_.sent_per_message.assign(wc::kMessageCount, 0);
   stats_.rx_per_message.assign(wc::kMessageCount, 0);
   build_tx_table();
+  {
+    // The limits a command set-point is checked against (hil_node.hpp, CommandLimits).
+    const wp::Derived& d = plant_->derived();
+    const wp::PlantParams& p = config_.params;
+    limits_.min_depth = config_.profile.min_depth;
+    limits_.max_depth = config_.profile.max_depth;
+    // Back-EMF n_p ω_m ψ_R (α-β units) = U_max; payload speed = ω_m r_d / n.
+    limits_.max_speed = d.U_max / (p.n_p * d.psi_R) * p.r_d / d.n;
+    // T_max n / r_d = m g at standstill.
+    limits_.max_payload_mass = d.T_max * d.n / (p.r_d * p.g);
+  }
   window_work_.reserve(4096);
   window_late_.reserve(4096);
 }
@@ -341,9 +354,15 @@ void HilNode::emit(const TxMessage& tx, std::vector<CanFrame>* out) {
         v.push_back({S::stats_frames_sent, static_cast<double>(s.frames_sent)});
         v.push_back({S::stats_send_errors, static_cast<double>(s.send_errors)});
         break;
-      default:
+      case 5:
         v.push_back({S::stats_rx_frames, static_cast<double>(s.rx_frames)});
         v.push_back({S::stats_rx_ignored, static_cast<double>(s.rx_ignored())});
+        break;
+      default:  // 6: what HIL_Command frames came to (16-bit fields saturate)
+        v.push_back({S::stats_cmd_accepted, static_cast<double>(s.commands.accepted)});
+        v.push_back({S::stats_cmd_not_allowed, static_cast<double>(s.commands.not_allowed)});
+        v.push_back({S::stats_cmd_refused,
+                     static_cast<double>(s.commands.out_of_range + s.commands.rejected)});
         break;
     }
     pack_signals(tx.message, v, &f);
@@ -443,6 +462,12 @@ std::string HilNode::summary() const {
     out += strf(", dropped before reading: %llu", static_cast<unsigned long long>(s.rx_dropped));
   }
   out += "\n";
+  const CommandStats& c = s.commands;
+  auto u = [](std::uint64_t n) { return static_cast<unsigned long long>(n); };
+  out += strf("commands %s: received %llu, accepted %llu, not allowed %llu, out of range %llu, "
+              "beyond the plant's limits %llu, duplicate %llu\n",
+              config_.options.allow_commands ? "allowed" : "not allowed", u(c.received),
+              u(c.accepted), u(c.not_allowed), u(c.out_of_range), u(c.rejected), u(c.duplicate));
   return out;
 }
 
@@ -450,6 +475,12 @@ void HilNode::note_first(RxResult r, std::uint32_t id, std::size_t len) {
   const auto i = static_cast<std::size_t>(r);
   if (r == RxResult::accepted || r == RxResult::not_for_plant || warned_[i]) return;
   warned_[i] = true;
+  if (r == RxResult::command_not_allowed) {
+    event(true, strf("%s ignored: commands are not allowed (start the plant with "
+                     "--allow-commands; further ones are counted silently)",
+                     msg::HIL_Command::name));
+    return;
+  }
   event(true, strf("frame 0x%X [%zu] ignored: %s (further such frames are counted silently)",
                    static_cast<unsigned>(id), len, rx_result_name(r)));
 }
@@ -467,14 +498,15 @@ RxResult HilNode::handle_frame(std::uint32_t id, bool is_extended, const std::ui
       r = len == m->length ? RxResult::not_for_plant : RxResult::wrong_length;
     } else if (len != m->length || data == nullptr || m->unpack(data, len, v) != 0) {
       r = RxResult::wrong_length;
+    } else if (idx == command_message_) {
+      r = on_command(v);
     } else {
       r = RxResult::accepted;
       for (std::size_t k = 0; k < m->signal_count; ++k) {
         if (!in_range(m->signals[k], v[k])) r = RxResult::out_of_range;
       }
       if (r == RxResult::accepted) {
-        if (idx == command_message_) r = on_command(v);
-        else if (idx == fault_message_) r = on_fault_inject(v);
+        if (idx == fault_message_) r = on_fault_inject(v);
         else r = on_alarm(v);
       }
     }
@@ -502,7 +534,32 @@ void HilNode::begin_stop(double decel) {
 }
 
 RxResult HilNode::on_command(const double* v) {
+  CommandStats& cs = stats_.commands;
+  ++cs.received;
+  const RxResult r = check_command(v);
+  switch (r) {
+    case RxResult::accepted: ++cs.accepted; break;
+    case RxResult::command_not_allowed: ++cs.not_allowed; break;
+    case RxResult::out_of_range: ++cs.out_of_range; break;
+    case RxResult::rejected: ++cs.rejected; break;
+    case RxResult::duplicate: ++cs.duplicate; break;
+    default: break;
+  }
+  return r;
+}
+
+RxResult HilNode::check_command(const double* v) {
   using C = msg::HIL_Command;
+  // The DBC's ranges and VAL_ tables first (as for HIL_FaultInject), then the gate.
+  const wc::MessageCodec& m = wc::kMessages[C::index];
+  for (std::size_t k = 0; k < m.signal_count; ++k) {
+    if (!in_range(m.signals[k], v[k])) return RxResult::out_of_range;
+  }
+  if (!wc::from_value<val::CmdRun>(static_cast<int>(v[C::cmd_run])) ||
+      !wc::from_value<val::CmdProfile>(static_cast<int>(v[C::cmd_profile]))) {
+    return RxResult::out_of_range;
+  }
+  if (!config_.options.allow_commands) return RxResult::command_not_allowed;
   const int counter = static_cast<int>(v[C::cmd_counter]);
   if (counter == last_cmd_counter_) return RxResult::duplicate;
   last_cmd_counter_ = counter;
@@ -522,6 +579,26 @@ RxResult HilNode::on_command(const double* v) {
     if (spec.kind == wp::ProfileKind::payload_change) {
       if (mass > 0.0) spec.new_payload_mass = mass;
       else spec.kind = wp::ProfileKind::hold;  // 0 keeps the current mass
+    }
+    // The plant's limits (CommandLimits): refused, never clamped into something else.
+    std::string beyond;
+    const CommandLimits& lim = limits_;
+    const bool uses_speed = spec.kind == wp::ProfileKind::constant_speed ||
+                            spec.kind == wp::ProfileKind::goto_depth;
+    if (uses_speed && std::fabs(speed) > lim.max_speed) {
+      beyond = strf("speed %.3f m/s beyond the drive's %.3f m/s", speed, lim.max_speed);
+    } else if (spec.kind == wp::ProfileKind::goto_depth &&
+               (depth < lim.min_depth || depth > lim.max_depth)) {
+      beyond = strf("depth %.2f m outside the end stops %.2f .. %.2f m", depth, lim.min_depth,
+                    lim.max_depth);
+    } else if (spec.kind == wp::ProfileKind::payload_change && mass > lim.max_payload_mass) {
+      beyond = strf("payload %.2f kg beyond the %.2f kg the drive holds", mass,
+                    lim.max_payload_mass);
+    }
+    if (!beyond.empty()) {
+      event(true, strf("%s run %s rejected: %s", C::name,
+                       wp::profile_name(static_cast<wp::ProfileKind>(kind)), beyond.c_str()));
+      return RxResult::rejected;
     }
     try {
       plant_->set_profile(spec);

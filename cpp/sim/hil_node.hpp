@@ -15,8 +15,10 @@
 //                   and Drive_RotorEncoder carry one shared drive sample counter per tick;
 //                   every other message has its own counter, +1 per frame, modulo the
 //                   counter signal's range + 1.
-//   handle_frame()  acts on HIL_Command (run / stop / quick stop, profile and set-points; a
-//                   repeated cmd_counter is a duplicate and ignored), HIL_FaultInject (only
+//   handle_frame()  acts on HIL_Command (only when commands are allowed: run / stop / quick
+//                   stop, profile and set-points; a repeated cmd_counter is a duplicate and
+//                   ignored; a set-point outside the DBC range is out_of_range, one beyond
+//                   the plant's limits — command_limits() — is rejected), HIL_FaultInject (only
 //                   when fault injection is allowed; onset = plant time at receipt + delay),
 //                   GW_Alarm (logged with plant time when its content changes; with
 //                   stop_on_alarm a latched, unacknowledged alarm brings the winch to a
@@ -76,12 +78,16 @@ enum class RxResult {
   wrong_length,      ///< a DBC identifier with a data length other than the DBC's
   out_of_range,      ///< a signal outside its DBC range (or not a finite number)
   not_allowed,       ///< HIL_FaultInject without fault injection allowed
-  rejected,          ///< in range, but the plant refused it (e.g. a parameter out of its domain)
+  rejected,          ///< in range, but the plant refused it (e.g. a parameter out of its domain,
+                     ///< a set-point beyond the plant's limits)
+  command_not_allowed,  ///< HIL_Command without commands allowed
 };
+constexpr std::size_t kRxResultCount = 9;
 const char* rx_result_name(RxResult r);
 
 struct NodeOptions {
   bool allow_fault_injection = false;
+  bool allow_commands = false;    ///< act on HIL_Command (otherwise counted and ignored)
   bool stop_on_alarm = false;
   double stop_decel = 0.3;        ///< stop (cmd_run = stop, alarm stop) peak deceleration [m/s²]
   double quick_stop_decel = 1.5;  ///< quick stop peak deceleration [m/s²]
@@ -130,6 +136,26 @@ struct NodeEvent {
   std::string text;
 };
 
+/// What HIL_Command frames came to (each frame counts once, also in rx_by_result).
+struct CommandStats {
+  std::uint64_t received = 0;      ///< HIL_Command frames of the DBC's length
+  std::uint64_t accepted = 0;      ///< acted on
+  std::uint64_t not_allowed = 0;   ///< commands not allowed (no --allow-commands)
+  std::uint64_t out_of_range = 0;  ///< a value outside its DBC range or VAL_ table
+  std::uint64_t rejected = 0;      ///< in the DBC range, beyond the plant's limits
+  std::uint64_t duplicate = 0;     ///< repeated cmd_counter
+};
+
+/// The plant's limits a HIL_Command set-point is checked against (from the parameters and
+/// the scenario's profile): the depth range between the end stops (the wire paid out at
+/// max_depth), the payload speed at which the back-EMF reaches the drive's voltage limit
+/// (no load), and the payload mass the drive's torque limit holds at standstill.
+struct CommandLimits {
+  double min_depth = 0.0, max_depth = 0.0;  ///< [m]
+  double max_speed = 0.0;                   ///< [m/s], either direction
+  double max_payload_mass = 0.0;            ///< [kg]
+};
+
 struct NodeStats {
   long ticks = 0;
   long overruns = 0;
@@ -139,11 +165,12 @@ struct NodeStats {
   std::uint64_t send_errors = 0;  ///< frames not sent after the retries within their tick
   std::vector<std::uint64_t> sent_per_message;  ///< by can::kMessages index
   std::uint64_t rx_frames = 0;
-  std::array<std::uint64_t, 8> rx_by_result{};  ///< by RxResult
+  std::array<std::uint64_t, kRxResultCount> rx_by_result{};  ///< by RxResult
   std::vector<std::uint64_t> rx_per_message;    ///< by can::kMessages index
   std::uint64_t rx_dropped = 0;  ///< frames the host lost before the node saw them
-  /// Frames ignored in the DBC's sense: unknown id, wrong length, out of range, not allowed,
-  /// rejected.
+  CommandStats commands;
+  /// Frames ignored in the DBC's sense: unknown id, wrong length, out of range, not allowed
+  /// (fault injection or commands), rejected.
   std::uint64_t rx_ignored() const;
 };
 
@@ -184,6 +211,8 @@ class HilNode {
   double time() const { return plant_->time(); }
   const WinchPlant& plant() const { return *plant_; }
   const NodeConfig& config() const { return config_; }
+  /// The limits HIL_Command set-points are checked against.
+  const CommandLimits& command_limits() const { return limits_; }
   /// The DBC messages this node sends, by can::kMessages index, and their period in ticks.
   const std::vector<std::pair<int, long>>& schedule() const { return schedule_; }
 
@@ -199,6 +228,7 @@ class HilNode {
   void pack_signals(int message, const std::vector<std::pair<int, double>>& values,
                     CanFrame* frame) const;
   RxResult on_command(const double* v);
+  RxResult check_command(const double* v);
   RxResult on_fault_inject(const double* v);
   RxResult on_alarm(const double* v);
   void begin_stop(double decel);
@@ -225,7 +255,8 @@ class HilNode {
   std::size_t scenario_frames_done_ = 0;
   std::array<double, 5> last_alarm_{};  // latched, acknowledged, severity, isolation, candidates
   bool have_alarm_ = false;
-  std::array<bool, 8> warned_{};
+  std::array<bool, kRxResultCount> warned_{};
+  CommandLimits limits_;
 
   NodeStats stats_;
   LatencyHistogram work_hist_, late_hist_;

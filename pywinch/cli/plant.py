@@ -2,7 +2,7 @@
 
     pywinch plant -i virtual -c winch [--scenario FILE|NAME] [--params FILE] [--fd]
                   [--time-scale X] [--duration S] [--allow-fault-injection]
-                  [--stop-on-alarm] [--rt] [--report S] [--json]
+                  [--allow-commands] [--stop-on-alarm] [--rt] [--report S] [--json]
 
 The node (what is sent when, what received frames do, the statistics) is the C++ core that
 ``winch-plant`` runs too (``_core.PlantNode``, cpp/sim/hil_node.hpp), so both put the same
@@ -60,6 +60,12 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         help=f"act on {Message.HIL_FAULT_INJECT} frames",
     )
     parser.add_argument(
+        "--allow-commands",
+        action="store_true",
+        help=f"act on {Message.HIL_COMMAND} frames: run, stop, set-points (otherwise counted "
+        "and ignored; set-points beyond the plant's limits are refused)",
+    )
+    parser.add_argument(
         "--stop-on-alarm",
         action="store_true",
         help=f"a latched, unacknowledged {Message.GW_ALARM} brings the winch to a controlled stop",
@@ -82,7 +88,10 @@ def run(args: argparse.Namespace) -> int:
         raise CliError("--report must be >= 0 s")
     sc = load_run_scenario(args.scenario, args.params)
     node = build_node(
-        sc, allow_fault_injection=args.allow_fault_injection, stop_on_alarm=args.stop_on_alarm
+        sc,
+        allow_fault_injection=args.allow_fault_injection,
+        stop_on_alarm=args.stop_on_alarm,
+        allow_commands=args.allow_commands,
     )
     opts = HostOptions(args.time_scale, args.duration, args.fd, args.report, args.json)
     bus = open_bus(args.interface, args.channel, fd=args.fd)
@@ -98,7 +107,8 @@ def run(args: argparse.Namespace) -> int:
         f"{opts.prog}: {args.interface} {args.channel} "
         f"({'CAN FD frames' if args.fd else 'classical CAN'}), scenario {sc.name}, "
         f"tick {1e3 * node.tick_s:g} ms, time scale {args.time_scale:g}, fault injection "
-        f"{'allowed' if args.allow_fault_injection else 'off'}, stop on alarm "
+        f"{'allowed' if args.allow_fault_injection else 'off'}, commands "
+        f"{'allowed' if args.allow_commands else 'off'}, stop on alarm "
         f"{'on' if args.stop_on_alarm else 'off'}",
         file=sys.stderr,
     )
