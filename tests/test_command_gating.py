@@ -27,10 +27,10 @@ STATUS_ID = DB.get_message_by_name("Drive_Status").frame_id
 STATS_ID = DB.get_message_by_name("HIL_PlantStats").frame_id
 
 
-def _command(counter: int, run: int = 1, profile: int = 2, speed: float = 0.0,
+def _command(counter: int, *, run: float = 1, profile: float = 2, speed: float = 0.0,
              depth: float = 0.0, mass: float = 0.0) -> bytes:  # fmt: skip
     return COMMAND.encode(
-        {"cmd_run": run, "cmd_profile": profile, "cmd_counter": counter,
+        {"cmd_run": int(run), "cmd_profile": int(profile), "cmd_counter": counter,
          "cmd_speed_setpoint": speed, "cmd_depth_setpoint": depth, "cmd_payload_mass": mass},
         strict=True,
     )  # fmt: skip
@@ -135,9 +135,8 @@ def test_commands_over_the_virtual_bus(allowed: bool) -> None:
     assert run.status == 0
     after = _decode_all(f for f in run.frames()[n_before:] if f[0] == STATUS_ID)["Drive_Status"]
     stats: dict[str, Any] = node.stats()
-    page = [
-        r for r in _decode_all(run.frames()).get("HIL_PlantStats", []) if r["stats_page"] == 6
-    ][-1]
+    stats_pages = _decode_all(run.frames()).get("HIL_PlantStats", [])
+    page = [r for r in stats_pages if r["stats_page"] == 6][-1]
     if allowed:
         assert after[-1]["drive_profile"] == 2
         assert after[-1]["drive_speed_setpoint"] == pytest.approx(0.4)

@@ -142,10 +142,17 @@ def run(args: argparse.Namespace) -> int:
         if args.listen_only
         else f"sent {sum(session.sent_count.values())} frames"
     )
+    acks = session.alarms.acks
+    ack_line = (
+        f"; acks {acks.received}: cleared {acks.cleared}, refused {acks.refused_held} held + "
+        f"{acks.refused_storm} in {acks.storms} storm(s), duplicates {acks.ignored}"
+        if acks.received
+        else ""
+    )
     print(
         f"received {n} frames, {st.samples} samples; lost {st.lost}, invalid {st.invalid}; "
         f"{sent}; state {iso.outcome_name} "
-        f"{', '.join(iso.candidates)}",
+        f"{', '.join(iso.candidates)}{ack_line}",
         file=sys.stderr,
     )
     return 0

@@ -5,6 +5,14 @@
   repeated ack_counter is a duplicate and ignored). While latched, GW_Alarm is repeated at
   its cycle time; on acknowledge one frame with alarm_acknowledged = 1 is sent, the CUSUMs
   restart, and a fault that persists raises a new alarm.
+- The ack policy (:class:`AckPolicy`, docs/diagnosis.md): an alarm raised again within the
+  hold time after the acknowledge that cleared it has *re-latched* (the fault persists); it
+  is *held* for the hold time from the re-latch: acknowledges in that time are counted and
+  refused (the alarm stays latched and unacknowledged, alarm_held = 1). More GW_Ack frames
+  than ``storm_acks`` within ``storm_window`` seconds is an *ack storm*: reported (events
+  ``storm_of_acks`` / ``storm_ended``, alarm_ack_storm = 1) and, while it lasts, every
+  acknowledge is counted and refused. A single acknowledge of a fault that does not come
+  back clears it as before.
 - A sensor message silent past its timeout raises the distinct ``sensor_lost`` status in
   GW_Alarm (severity warning) and in GW_Status.gw_sensors_lost; only the residuals that need
   it are suspended.
@@ -20,6 +28,7 @@ detection (``Diagnoser.acknowledge``).
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
@@ -39,7 +48,7 @@ from pywinch.diagnosis.isolation import (
 )
 from pywinch.diagnosis.pipeline import DiagnosisStatus
 
-__all__ = ["AlarmEvent", "AlarmManager", "OutFrame"]
+__all__ = ["AckPolicy", "AckStats", "AlarmEvent", "AlarmManager", "OutFrame"]
 
 SEVERITY_WARNING, SEVERITY_ALARM = int(AlarmSeverity.warning), int(AlarmSeverity.alarm)
 #: The event of a sensor lost: the alarm_isolation outcome of that name.
@@ -56,11 +65,47 @@ class OutFrame:
 
 
 @dataclass(frozen=True)
+class AckPolicy:
+    """How GW_Ack frames are honoured (docs/diagnosis.md, ack policy).
+
+    ``hold_time``: an alarm raised within this time after the acknowledge that cleared it
+    has re-latched, and is held (acknowledges refused) for this time after the re-latch, in
+    plant seconds (stretched by the session's time scale). ``storm_acks`` /
+    ``storm_window``: more GW_Ack frames than ``storm_acks`` within ``storm_window``
+    seconds of the bus's clock is an ack storm.
+    """
+
+    hold_time: float = 10.0
+    storm_acks: int = 5
+    storm_window: float = 10.0
+
+
+@dataclass
+class AckStats:
+    """What the GW_Ack frames came to (the JSON summaries, ``pywinch diagnose``)."""
+
+    received: int = 0  # every GW_Ack frame
+    cleared: int = 0  # acknowledges that cleared a latched alarm
+    ignored: int = 0  # duplicates (repeated ack_counter) and undecodable frames
+    no_alarm: int = 0  # nothing latched, or a mask that does not meet the candidates
+    refused_held: int = 0  # refused: the alarm re-latched and is held
+    refused_storm: int = 0  # refused: during an ack storm
+    relatched: int = 0  # alarms that re-latched within the hold time
+    storms: int = 0  # ack storms reported
+
+    def as_dict(self) -> dict[str, int]:
+        """The counts by name."""
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True)
 class AlarmEvent:
     """Something the operator should see on the timeline."""
 
     time: float
-    kind: str  # raised, updated, acknowledged, sensor_lost, sensor_restored
+    # raised, updated, acknowledged, held, refused_ack, storm_of_acks, storm_ended,
+    # sensor_lost, sensor_restored
+    kind: str
     residuals: tuple[str, ...]
     isolation: Isolation
     sensors: tuple[str, ...] = ()
@@ -75,9 +120,14 @@ class AlarmManager:
         design: DiagnosisDesign,
         residuals: Sequence[str],
         status: Callable[[], DiagnosisStatus],
+        *,
+        policy: AckPolicy | None = None,
+        time_scale: float = 1.0,
     ) -> None:
         """``residuals``: the computed ones in design order (the order alarm events list
-        them in); ``status``: the diagnosis snapshot for the frames (``Diagnoser.status``)."""
+        them in); ``status``: the diagnosis snapshot for the frames (``Diagnoser.status``);
+        ``policy``: the ack policy (default :class:`AckPolicy`); ``time_scale``: plant
+        seconds per second of the frames' clock (a time-scaled virtual winch)."""
         self.db = db
         self.design = design
         self.residuals = tuple(residuals)
@@ -98,7 +148,28 @@ class AlarmManager:
         self._status_counter = 0
         self._last_ack_counter: int | None = None
         self._pending: list[OutFrame] = []
-        self.acks_ignored = 0
+        self.policy = policy if policy is not None else AckPolicy()
+        scale = time_scale if time_scale > 0 else 1.0
+        self.hold_time = self.policy.hold_time / scale  # on the frames' clock
+        self.acks = AckStats()
+        self.ack_storm = False
+        self._ack_times: deque[float] = deque()
+        self._now = 0.0
+        self._cleared_at: float | None = None  # the last acknowledge that cleared an alarm
+        self.hold_until: float | None = None  # a re-latched alarm is held until then
+        self._refused_since_raise = 0
+        self._refused_noted = False  # one refused_ack event per hold or storm
+        self._notices: list[AlarmEvent] = []
+
+    @property
+    def acks_ignored(self) -> int:
+        """GW_Ack frames ignored: duplicates and undecodable frames."""
+        return self.acks.ignored
+
+    @property
+    def held(self) -> bool:
+        """True while a re-latched alarm is held (acknowledges refused)."""
+        return self.latched and self.hold_until is not None and self._now < self.hold_until
 
     # ---- state updates ---------------------------------------------------------------
     def update(
@@ -112,14 +183,31 @@ class AlarmManager:
         every frame; offline: after every chunk of frames).
         """
         new: list[AlarmEvent] = []
+        self._now = max(self._now, now)
         for ev in isolations:
-            kind = "raised" if not self.latched else "updated"
+            raised = not self.latched
+            kind = "raised" if raised else "updated"
             self.latched = True
             self.acknowledged = False
             self.isolation = ev.isolation
             self._next_alarm = now  # send at once
-            fired = [r for r in self.residuals if r in ev.fired]
-            new.append(AlarmEvent(ev.time, kind, tuple(fired), ev.isolation))
+            fired = tuple(r for r in self.residuals if r in ev.fired)
+            new.append(AlarmEvent(ev.time, kind, fired, ev.isolation))
+            if not raised:
+                continue
+            cleared = self._cleared_at
+            if cleared is not None and ev.time - cleared <= self.hold_time:
+                # Back within the hold time of the acknowledge: the fault persists.
+                self.hold_until = ev.time + self.hold_time
+                self.acks.relatched += 1
+                self._refused_noted = False
+                new.append(AlarmEvent(ev.time, "held", fired, ev.isolation))
+            else:
+                self.hold_until = None
+                self._refused_since_raise = 0
+        storm_end = self._storm_check(now)
+        if storm_end is not None:
+            new.append(storm_end)
         for sensor in sensors:
             stream = sensor.stream
             if sensor.lost:
@@ -136,24 +224,76 @@ class AlarmManager:
         self.events.extend(new)
         return new
 
+    def _storm_check(self, now: float) -> AlarmEvent | None:
+        """Forget acknowledges older than the storm window; the ``storm_ended`` event
+        when a storm is over."""
+        while self._ack_times and self._ack_times[0] <= now - self.policy.storm_window:
+            self._ack_times.popleft()
+        if self.ack_storm and len(self._ack_times) <= self.policy.storm_acks:
+            self.ack_storm = False
+            self._refused_noted = False
+            event = AlarmEvent(now, "storm_ended", (), self.isolation)
+            self.events.append(event)
+            return event
+        return None
+
+    def take_notices(self) -> list[AlarmEvent]:
+        """The events ``handle_ack`` made besides ``acknowledged`` (``storm_of_acks``,
+        ``refused_ack``), since the last call; they are in ``events`` too."""
+        out, self._notices = self._notices, []
+        return out
+
+    def _notice(self, now: float, kind: str) -> None:
+        fired = tuple(sorted(self.status().fired)) if self.latched else ()
+        event = AlarmEvent(now, kind, fired, self.isolation)
+        self.events.append(event)
+        self._notices.append(event)
+
     def handle_ack(self, now: float, data: bytes) -> AlarmEvent | None:
-        """A GW_Ack frame: acknowledge latched alarms (duplicates are ignored). Returns the
-        ``acknowledged`` event, after which the caller restarts the detection."""
+        """A GW_Ack frame: acknowledge latched alarms (duplicates are ignored; a held alarm
+        and an ack storm refuse it, see the module's docstring). Returns the
+        ``acknowledged`` event, after which the caller restarts the detection; other events
+        it made are in :meth:`take_notices`."""
+        self._now = max(self._now, now)
+        self.acks.received += 1
+        self._ack_times.append(now)
+        ended = self._storm_check(now)
+        if ended is not None:
+            self._notices.append(ended)
+        if not self.ack_storm and len(self._ack_times) > self.policy.storm_acks:
+            self.ack_storm = True
+            self.acks.storms += 1
+            self._refused_noted = False
+            self._notice(now, "storm_of_acks")
+            if self.latched:
+                self._next_alarm = now  # show the storm at once
         try:
             sig = decode_numbers(self.ack_msg, data)
         except Exception:  # cantools raises several types for bad data
-            self.acks_ignored += 1
+            self.acks.ignored += 1
             return None
         counter = int(sig[Signal.ack_counter])
         if counter == self._last_ack_counter:
-            self.acks_ignored += 1
+            self.acks.ignored += 1
             return None
         self._last_ack_counter = counter
         mask = int(sig[Signal.ack_mask])
-        if not self.latched:
+        if not self.latched or (mask and not mask & self.isolation.mask(self.design.faults)):
+            self.acks.no_alarm += 1
             return None
-        if mask and not mask & self.isolation.mask(self.design.faults):
+        if self.held or self.ack_storm:
+            if self.ack_storm:
+                self.acks.refused_storm += 1
+            else:
+                self.acks.refused_held += 1
+            self._refused_since_raise += 1
+            if not self._refused_noted:
+                self._refused_noted = True
+                self._notice(now, "refused_ack")
             return None
+        self.acks.cleared += 1
+        self._cleared_at = now
+        self.hold_until = None
         self.latched = False
         self.acknowledged = True
         # The frame that shows the acknowledge goes out at once, before anything re-latches.
@@ -183,6 +323,9 @@ class AlarmManager:
             self.isolation.mask(self.design.faults) if self.latched or self.acknowledged else 0
         )
         values: dict[str, int] = {
+            Signal.alarm_held: int(self.held),
+            Signal.alarm_ack_storm: int(self.ack_storm),
+            Signal.alarm_acks_refused: min(self._refused_since_raise, 15),
             Signal.alarm_counter: self._alarm_counter,
             Signal.alarm_latched: int(self.latched),
             Signal.alarm_acknowledged: int(self.acknowledged),
@@ -213,6 +356,7 @@ class AlarmManager:
 
     def due(self, now: float) -> list[OutFrame]:
         """Frames due at ``now``: GW_Status every cycle, GW_Alarm while active."""
+        self._now = max(self._now, now)
         out: list[OutFrame] = list(self._pending)
         self._pending.clear()
         status = None  # one snapshot for both frames
@@ -222,7 +366,7 @@ class AlarmManager:
             self._next_status = (self._next_status or now) + self.status_period
             if self._next_status <= now:
                 self._next_status = now + self.status_period
-        active = self.latched or bool(self._lost_seen)
+        active = self.latched or bool(self._lost_seen) or self.ack_storm
         if active and (self._next_alarm is None or now >= self._next_alarm):
             out.append(self.alarm_frame(status))
             self._next_alarm = now + self.alarm_period

@@ -203,6 +203,7 @@ class ReplayResult:
             "malformed_lines": self.problems.malformed,
             "log_start": self.log_start or 0.0,
             "time_offset": self.time_offset,
+            "acks": self.session.alarms.acks.as_dict(),
         }
 
 

@@ -56,7 +56,9 @@ class DiagnosisSession:
             record=record,
             time_scale=time_scale,
         )
-        self.alarms = AlarmManager(db, design, self.diag.residuals, self.diag.status)
+        self.alarms = AlarmManager(
+            db, design, self.diag.residuals, self.diag.status, time_scale=time_scale
+        )
         self.ack_id = db.get_message_by_name(Message.GW_ACK).frame_id
         # The gateway frames handed out by due(), the recent ones kept (a service runs for
         # months: an unbounded list would grow by every status frame) and all counted.
@@ -82,10 +84,11 @@ class DiagnosisSession:
         if frame_id == self.ack_id:
             _, before = self.step()  # everything up to the acknowledge counts as acknowledged
             event = self.alarms.handle_ack(timestamp, data)
+            notices = self.alarms.take_notices()  # ack storm, refused acknowledge
             if event is None:
-                return before
+                return [*before, *notices]
             self.diag.acknowledge()  # the fired set cleared, the CUSUMs restart
-            return [*before, event]
+            return [*before, *notices, event]
         if self.first_time is None:
             self.first_time = timestamp
         self.diag.push(timestamp, frame_id, data)
