@@ -20,8 +20,8 @@ import can
 
 from pywinch.dbc import default_dbc
 from pywinch.diagnosis.alarms import AckPolicy, AlarmManager
-from pywinch.diagnosis.detection import DetectionEvent
 from pywinch.diagnosis.design import load_calibration, load_design
+from pywinch.diagnosis.detection import DetectionEvent
 from pywinch.diagnosis.isolation import IsolationStage
 from pywinch.diagnosis.live import run_live, settle_heap
 from pywinch.diagnosis.model import nominal_model
