@@ -36,7 +36,7 @@ def _command_frame(counter: int, profile: int, speed: float, depth: float) -> st
 
 @pytest.mark.parametrize("allowed", [True, False])
 def test_commands_sent_with_cansend(tmp_path: Path, allowed: bool) -> None:
-    args = ["--scenario", str(_scenario(tmp_path)), "--time-scale", "0.2", "--duration", "2.0"]
+    args = ["--scenario", str(_scenario(tmp_path)), "--time-scale", "0.2", "--duration", "4.0"]
     if allowed:
         args.append("--allow-commands")
     dump = tmp_path / "cmd.log"
