@@ -11,7 +11,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
+from cantools.database.can import Database
+
 from pywinch.dbc import DbcError, default_dbc, load_dbc
+from pywinch.diagnosis.assembly import measurement_streams
 from pywinch.diagnosis.design import (
     Calibration,
     DesignError,
@@ -77,6 +80,11 @@ def load_config(path: str | None) -> DiagnosisConfig:
             raise UsageError(
                 f"{p}: unknown measurement(s) {', '.join(bad)} (known: {', '.join(sorted(known))})"
             )
+        if not measurements:
+            raise UsageError(
+                f"{p}: measurements = [] leaves no residual to compute: the service would "
+                "never decide (list the measurements you have, or leave the key out for all)"
+            )
         available = set(measurements)
     signals = data.get("signals", {})
     counters = data.get("counters", {})
@@ -117,6 +125,12 @@ def build_session(
         )
     except (DbcError, DesignError) as exc:
         raise UsageError(str(exc)) from None
+    uncalibrated = [r for r in design.residuals if r not in cal.residuals]
+    if uncalibrated:
+        raise UsageError(
+            f"{cal.source or 'the calibration'}: no entry for residual(s) "
+            f"{', '.join(uncalibrated)} of the design {design.source} (calibrate for this design)"
+        )
     config = load_config(getattr(files, "config", None))
     model, available = config.model, config.available
     adapter = None
@@ -130,6 +144,7 @@ def build_session(
         db = canonical
         mapped = adapter.measurements
         available = mapped if available is None else available & mapped
+    not_computed = _check_measurements(files, design, db, available, adapter is not None)
     try:
         session = DiagnosisSession(
             db,
@@ -143,7 +158,54 @@ def build_session(
     except (KeyError, ValueError) as exc:
         raise UsageError(f"the DBC does not carry what the diagnosis needs: {exc}") from None
     session.adapter = adapter
+    session.not_computed = not_computed
     return session, design
+
+
+def _check_measurements(
+    files: SessionFiles,
+    design: DiagnosisDesign,
+    db: Database,
+    available: set[str] | None,
+    mapped: bool,
+) -> dict[str, tuple[str, ...]]:
+    """The design's residuals that cannot be computed, each with the measurements it lacks.
+
+    A residual loses its signals silently never: when the DBC lacks a measurement the
+    design needs and the user did not ask for a reduced sensor set (``measurements = [...]``
+    in the config, or a vendor mapping that maps only some), it is an error; a reduced set
+    that was asked for is returned, for the command to print. A set that leaves no residual
+    is an error either way (the service would never decide)."""
+    dbc = files.dbc or "the shipped DBC"
+    try:
+        carried = set(measurement_streams(db))
+    except KeyError as exc:
+        raise UsageError(f"{dbc}: the DBC does not carry what the diagnosis needs: {exc}") from None
+    has = carried if available is None else available & carried
+    lacking = {
+        r: tuple(sorted(set(GENERATORS[r].measurements) - has))
+        for r in design.residuals
+        if not set(GENERATORS[r].measurements) <= has
+    }
+    if available is not None and available - carried:
+        raise UsageError(
+            f"{dbc}: the config lists measurement(s) {', '.join(sorted(available - carried))} "
+            "that the DBC carries in no sensor message"
+        )
+    if lacking and available is None and not mapped:
+        missing = sorted({m for ms in lacking.values() for m in ms})
+        raise UsageError(
+            f"{dbc}: the DBC carries no signal {', '.join(missing)}, which residual(s) "
+            f"{', '.join(lacking)} need; map it in a --config ([signals]) or list the "
+            "measurements you have (measurements = [...]) to run without those residuals"
+        )
+    if len(lacking) == len(design.residuals):
+        raise UsageError(
+            f"none of the design's residuals ({', '.join(design.residuals)}) can be computed "
+            f"from the measurements {', '.join(sorted(has)) or '(none)'}: the service would "
+            "never decide"
+        )
+    return lacking
 
 
 def coverage(files: SessionFiles) -> dict[str, Any]:

@@ -69,9 +69,18 @@ def load_design(path: str | Path | None = None) -> DiagnosisDesign:
                 f"{p}: residual {name} has no runtime generator "
                 f"(available: {', '.join(GENERATORS)})"
             )
+        if name in signatures:
+            raise DesignError(f"{p}: residual {name} is listed twice")
+        for key in ("faults", "mso"):
+            if not isinstance(entry[key], list) or not all(isinstance(x, str) for x in entry[key]):
+                raise DesignError(f"{p}: residual {name}: {key!r} must be a list of names")
         names.append(name)
         signatures[name] = frozenset(str(f) for f in entry["faults"])
         constraints[name] = frozenset(str(c) for c in entry["mso"])
+    if not names:
+        raise DesignError(f"{p}: the design has no residuals: the service would never decide")
+    if len(set(faults)) != len(faults):
+        raise DesignError(f"{p}: a fault is listed twice in 'faults'")
     if len(names) > 16:
         raise DesignError(f"{p}: {len(names)} residuals; {Message.GW_ALARM} carries at most 16")
     return DiagnosisDesign(tuple(names), faults, signatures, constraints, str(p))
@@ -110,33 +119,67 @@ class Calibration:
     source: str = ""
 
 
+#: The longest decision window a calibration may give (10 s of 1 ms samples): a longer one
+#: decides too seldom to diagnose anything (a window of 10⁹ samples never decides).
+MAX_WINDOW = 10_000
+_RESIDUAL_FIELDS = ("mean", "sigma", "delta", "threshold")
+_OPTIONAL_FIELDS = ("unit", "deadband")
+
+
+def _number(p: Path, where: str, value: object) -> float:
+    """``value`` as a finite float, else a :class:`DesignError` naming ``p`` and ``where``."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise DesignError(f"{p}: {where} must be a number, not {value!r}")
+    number = float(value)
+    if not math.isfinite(number):
+        raise DesignError(f"{p}: {where} = {value!r} is not finite: it would never decide")
+    return number
+
+
 def load_calibration(path: str | Path | None = None) -> Calibration:
-    """Load a calibration TOML file (``pywinch calibrate -o``)."""
+    """Load a calibration TOML file (``pywinch calibrate -o``); every field is checked
+    (type, finiteness, range) and a :class:`DesignError` names the file, the key and the
+    problem."""
     p = Path(path) if path is not None else default_calibration_path()
     try:
         data = load_toml(p, "calibration file", " (make one with pywinch calibrate)")
     except TextFileError as exc:
         raise DesignError(str(exc)) from None
-    try:
-        window = int(data["window"])
-        hours = float(data["mtbfa_hours"])
-        table = data["residuals"]
-        residuals = {
-            name: ResidualCalibration(
-                float(v["mean"]),
-                float(v["sigma"]),
-                float(v["delta"]),
-                float(v["threshold"]),
-                str(v.get("unit", "")),
-                float(v.get("deadband", 0.0)),
+    for key in ("window", "mtbfa_hours", "residuals"):
+        if key not in data:
+            raise DesignError(
+                f"{p}: malformed calibration: no {key!r} (make one with pywinch calibrate)"
             )
-            for name, v in table.items()
-        }
-    except (KeyError, TypeError, ValueError) as exc:
-        raise DesignError(f"{p}: malformed calibration: {exc}") from None
-    for name, rc in residuals.items():
-        if not (rc.sigma > 0 and math.isfinite(rc.mean) and rc.threshold > 0 and rc.delta > 0):
+    window = data["window"]
+    if isinstance(window, bool) or not isinstance(window, int):
+        raise DesignError(f"{p}: window must be a whole number of samples, not {window!r}")
+    if not 5 <= window <= MAX_WINDOW:
+        raise DesignError(f"{p}: window = {window} samples is outside 5..{MAX_WINDOW}")
+    hours = _number(p, "mtbfa_hours", data["mtbfa_hours"])
+    if not hours > 0:
+        raise DesignError(f"{p}: mtbfa_hours must be > 0, not {hours:g}")
+    table = data["residuals"]
+    if not isinstance(table, dict) or not table:
+        raise DesignError(f"{p}: [residuals] must be a table with one [residuals.rN] a residual")
+    residuals: dict[str, ResidualCalibration] = {}
+    for name, v in table.items():
+        where = f"[residuals.{name}]"
+        if not isinstance(v, dict):
+            raise DesignError(f"{p}: {where} must be a table of {', '.join(_RESIDUAL_FIELDS)}")
+        missing = [k for k in _RESIDUAL_FIELDS if k not in v]
+        if missing:
+            raise DesignError(f"{p}: malformed calibration: {where} lacks {', '.join(missing)}")
+        unknown = sorted(set(v) - set(_RESIDUAL_FIELDS) - set(_OPTIONAL_FIELDS))
+        if unknown:
+            raise DesignError(f"{p}: {where}: unknown key(s) {', '.join(unknown)}")
+        mean, sigma, delta, threshold = (_number(p, f"{where} {k}", v[k]) for k in _RESIDUAL_FIELDS)
+        deadband = _number(p, f"{where} deadband", v.get("deadband", 0.0))
+        unit = v.get("unit", "")
+        if not isinstance(unit, str):
+            raise DesignError(f"{p}: {where} unit must be a string, not {unit!r}")
+        if not (sigma > 0 and delta > 0 and threshold > 0):
             raise DesignError(f"{p}: residual {name}: sigma, delta, threshold must be > 0")
-        if not rc.deadband >= 0:
+        if not deadband >= 0:
             raise DesignError(f"{p}: residual {name}: deadband must be >= 0")
+        residuals[str(name)] = ResidualCalibration(mean, sigma, delta, threshold, unit, deadband)
     return Calibration(window, hours, residuals, str(p))

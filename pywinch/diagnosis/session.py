@@ -66,6 +66,16 @@ class DiagnosisSession:
         self.first_time: float | None = None  # timestamp of the first frame diagnosed
         self.heard_at = time.monotonic()  # when the last frame was pushed (for ``idle``)
         self.adapter: BusAdapter | None = None  # a vendor bus mapped onto the contract
+        # The design's residuals not computed (a reduced sensor set the user asked for),
+        # each with the measurements it lacks: the commands print them (config.py).
+        self.not_computed: dict[str, tuple[str, ...]] = {}
+
+    def not_computed_note(self) -> str | None:
+        """One line naming the residuals not computed and what they lack (None: all are)."""
+        if not self.not_computed:
+            return None
+        parts = [f"{r} (no {', '.join(ms)})" for r, ms in self.not_computed.items()]
+        return f"not computed, for the reduced sensor set: {'; '.join(parts)}"
 
     def push(self, timestamp: float, frame_id: int, data: bytes) -> list[AlarmEvent]:
         """One frame; returns the alarm events it caused."""

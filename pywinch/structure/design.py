@@ -61,7 +61,9 @@ def validate_design(design: Any) -> None:
         raise DesignError("the design must be a JSON object")
     try:
         _validate(design)
-    except (KeyError, IndexError, TypeError, AttributeError) as exc:
+    except (KeyError, IndexError, TypeError, AttributeError, ValueError) as exc:
+        if isinstance(exc, DesignError):
+            raise
         raise DesignError(f"not a well-formed design ({type(exc).__name__}: {exc})") from None
 
 
