@@ -40,6 +40,24 @@ class Summary:
     out_of_range: Counter[str] = field(default_factory=Counter)
     malformed: int = 0
     malformed_lines: list[int] = field(default_factory=list)
+    backwards: int = 0  # frames whose timestamp is before the previous frame's
+    backwards_lines: list[int] = field(default_factory=list)  # the first 20 of them
+    last_time: float | None = None
+
+    @property
+    def frames(self) -> int:
+        """Records that are frames (any kind), not malformed lines."""
+        return self.records - self.malformed
+
+    def time_seen(self, line: int, timestamp: float | None) -> None:
+        """Count ``timestamp`` (of the frame at ``line``) if it goes back in time."""
+        if timestamp is None:
+            return
+        if self.last_time is not None and timestamp < self.last_time:
+            self.backwards += 1
+            if len(self.backwards_lines) < 20:
+                self.backwards_lines.append(line)
+        self.last_time = timestamp
 
     def as_record(self) -> dict[str, Any]:
         """The summary as one JSON-able record."""
@@ -57,6 +75,8 @@ class Summary:
             "out_of_range": dict(self.out_of_range),
             "malformed": self.malformed,
             "malformed_lines": self.malformed_lines,
+            "time_backwards": self.backwards,
+            "time_backwards_lines": self.backwards_lines,
         }
 
     def lines(self) -> list[str]:
@@ -86,6 +106,13 @@ class Summary:
             shown = ", ".join(str(n) for n in self.malformed_lines)
             more = " …" if self.malformed > len(self.malformed_lines) else ""
             out.append(f"  malformed at lines: {shown}{more}")
+        if self.backwards:
+            shown = ", ".join(str(n) for n in self.backwards_lines)
+            more = " …" if self.backwards > len(self.backwards_lines) else ""
+            out.append(
+                f"  time goes backwards ({self.backwards} frames earlier than the one "
+                f"before) at lines: {shown}{more}"
+            )
         return out
 
 
@@ -147,6 +174,7 @@ class FrameDecoder:
             if len(s.malformed_lines) < 20:
                 s.malformed_lines.append(entry.line)
             return {"type": "malformed", **base, "reason": entry.problem, "text": entry.text}
+        s.time_seen(entry.line, entry.timestamp)
         base["channel"] = msg.channel
         data = bytes(msg.data)
         if msg.is_error_frame:

@@ -70,6 +70,38 @@ class LogProblems:
     error_frames: int = 0
     remote: int = 0
     extended_or_fd: int = 0
+    backwards: int = 0  # frames whose timestamp is before the previous frame's
+    backwards_lines: list[int] = field(default_factory=list)  # their lines, the first 20
+    last_time: float | None = None
+
+    def time_seen(self, line: int, timestamp: float) -> None:
+        """Count ``timestamp`` (of the frame at ``line``) if it goes back in time."""
+        if self.last_time is not None and timestamp < self.last_time:
+            self.backwards += 1
+            if len(self.backwards_lines) < 20:
+                self.backwards_lines.append(line)
+        self.last_time = timestamp
+
+    def backwards_note(self) -> str | None:
+        """One line on the timestamps that jump backwards (None: none do)."""
+        if not self.backwards:
+            return None
+        shown = ", ".join(str(n) for n in self.backwards_lines)
+        more = " …" if self.backwards > len(self.backwards_lines) else ""
+        return (
+            f"time goes backwards ({self.backwards} frames earlier than the one before) "
+            f"at lines: {shown}{more}"
+        )
+
+
+def _backwards_in(fa: FrameArrays) -> LogProblems:
+    """The backward time jumps of a clean candump file read into arrays (frame k is on
+    line k + 1: the array reader takes only files of frame lines, no blank line)."""
+    probs = LogProblems()
+    jumps = np.flatnonzero(np.diff(fa.time) < 0)
+    probs.backwards = len(jumps)
+    probs.backwards_lines = (jumps[:20] + 2).tolist()
+    return probs
 
 
 def frames_from_log(path: str | Path, problems: LogProblems | None = None) -> Iterator[Frame]:
@@ -83,17 +115,23 @@ def frames_from_log(path: str | Path, problems: LogProblems | None = None) -> It
             for number, line in enumerate(fh, 1):
                 m = CANDUMP_FRAME_BYTES_RE.match(line)
                 if m is not None:
-                    yield (float(m[1]), int(m[3], 16), bytes.fromhex(m[4].decode()))
+                    stamp = float(m[1])
+                    probs.time_seen(number, stamp)
+                    yield (stamp, int(m[3], 16), bytes.fromhex(m[4].decode()))
                     continue
                 text = line.decode("utf-8", "replace")
                 for entry in read_candump_lines([text], number):
                     frame = _usable(entry.message, entry.timestamp, number, probs)
                     if frame is not None:
+                        if entry.timestamp is not None:
+                            probs.time_seen(number, frame[0])
                         yield frame
         return
     for k, entry in enumerate(read_log(path)):
         frame = _usable(entry.message, entry.timestamp, k, probs)
         if frame is not None:
+            if entry.timestamp is not None:
+                probs.time_seen(entry.line, frame[0])
             yield frame
 
 
@@ -201,6 +239,8 @@ class ReplayResult:
             "frames_lost": st.lost,
             "frames_invalid": st.invalid,
             "malformed_lines": self.problems.malformed,
+            "time_backwards": self.problems.backwards,
+            "time_backwards_lines": self.problems.backwards_lines,
             "log_start": self.log_start or 0.0,
             "time_offset": self.time_offset,
         }
@@ -394,7 +434,9 @@ def _replay_file(
         fa = candump_arrays(path, steps.reading_file)
     block = _clean_block(session, fa) if fa is not None else None
     if fa is not None and block is not None:
-        return _run_block(session, fa, block, steps.running, started)
+        result = _run_block(session, fa, block, steps.running, started)
+        result.problems = _backwards_in(fa)
+        return result
     # Any other log through the full parser (its progress starts over): read whole, when
     # it is not huge, so that the fast path may still take its frames.
     problems = LogProblems()

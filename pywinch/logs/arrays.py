@@ -11,7 +11,6 @@ else (the caller then reads the log frame by frame with the full parser).
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,8 +21,6 @@ import numpy.typing as npt
 from pywinch.logs.reader import CANDUMP_FRAMES_RE
 
 __all__ = ["FrameArrays", "candump_arrays", "frame_arrays", "frame_bytes"]
-
-_BLANK = re.compile(rb"^[ \t\r]*\n", re.MULTILINE)
 
 
 @dataclass(frozen=True)
@@ -60,9 +57,8 @@ def candump_arrays(
     buf = path.read_bytes()
     rows = CANDUMP_FRAMES_RE.findall(buf)
     lines = buf.count(b"\n") + (0 if buf.endswith(b"\n") or not buf else 1)
-    blank = len(_BLANK.findall(buf))
-    if len(rows) != lines - blank or not rows:
-        return None
+    if len(rows) != lines or not rows:
+        return None  # a line that is no frame, or a blank one (frame k is on line k + 1)
     n = len(rows)
     t = np.array([r[0] for r in rows]).astype(np.float64)
     digits = np.frombuffer(b"".join(r[2] for r in rows), dtype=np.uint8).reshape(n, 3)
@@ -143,6 +139,13 @@ def _numpy_parse(buf: bytes | memoryview) -> FrameArrays | None:
     if not ((close > start) & (hashes > close) & (hashes < nl) & (close < nl)).all():
         return None
     if not ((a[close - 7] == ord(".")) & (a[hashes - 4] == ord(" "))).all():
+        return None
+    # ") " then the interface: printable ASCII without a space, at least one byte (the
+    # pattern's [!-~]+): count the bytes outside it between ") " and " ID#".
+    if not ((a[close + 1] == ord(" ")) & (hashes - 4 > close + 2)).all():
+        return None
+    outside = np.concatenate(([0], np.cumsum((a < 0x21) | (a > 0x7E))))
+    if (outside[hashes - 4] - outside[close + 2]).any():
         return None
     width = close - 8 - start  # digits of the whole seconds
     if (width < 1).any() or (width > 12).any():

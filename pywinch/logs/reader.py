@@ -39,6 +39,7 @@ import gzip
 import os
 import re
 import sys
+import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -90,6 +91,7 @@ class LogEntry:
 
 
 _HEX_RE = re.compile(r"[0-9A-Fa-f]+")
+_SECONDS_RE = re.compile(r"[0-9]+(?:\.[0-9]+)?")
 
 #: The line a winch log is made of: candump ``-L``'s classical data frame with an 11-bit
 #: identifier, with python-can's optional trailing direction. Groups: time, interface,
@@ -99,8 +101,13 @@ _HEX_RE = re.compile(r"[0-9A-Fa-f]+")
 #: (:func:`pywinch.diagnosis.replay.frames_from_log`) and the array reader
 #: (:mod:`pywinch.logs.arrays`) use its compiled forms below; every other line goes to the
 #: full parser.
+#: The interface is printable ASCII without a space (``[!-~]``, the same in text and bytes:
+#: ``\S`` is not, it takes ``\x1c``-``\x1f`` and non-ASCII spaces as non-space only in
+#: bytes), the digits ASCII; so the text parser, the bytes reader and the numpy reader of
+#: :mod:`pywinch.logs.arrays` accept exactly the same lines (a hypothesis test checks it).
 CANDUMP_FRAME = (
-    r"\((\d+\.\d+)\) (\S+) ([0-7][0-9A-Fa-f]{2})#((?:[0-9A-Fa-f]{2}){0,8})(?: ([RT]))?[ \t\r]*$"
+    r"\(([0-9]+\.[0-9]+)\) ([!-~]+) "
+    r"([0-7][0-9A-Fa-f]{2})#((?:[0-9A-Fa-f]{2}){0,8})(?: ([RT]))?[ \t\r]*$"
 )
 #: :data:`CANDUMP_FRAME` for text lines.
 CANDUMP_FRAME_RE = re.compile(CANDUMP_FRAME)
@@ -185,10 +192,8 @@ def _make(
 def _timestamp(text: str) -> float:
     """``(1700000000.123456)`` or ``(2026-12-01 12:00:00.123456)`` (``-tA``, local time)."""
     inner = text[1:-1]
-    try:
+    if _SECONDS_RE.fullmatch(inner):  # not float()'s "inf", "nan", "1e9", "1_0", non-ASCII digits
         return float(inner)
-    except ValueError:
-        pass
     try:
         return datetime.datetime.strptime(inner, "%Y-%m-%d %H:%M:%S.%f").timestamp()
     except ValueError:
@@ -344,11 +349,29 @@ def check_log_path(path: str | Path) -> Path:
     return p
 
 
+#: What reading a damaged gzip file raises (a truncated stream, a bad CRC, not gzip at all).
+_GZIP_DAMAGE = (EOFError, gzip.BadGzipFile, zlib.error)
+
+
+def _gzip_damaged(path: Path, exc: BaseException, after: str = "") -> LogFormatError:
+    what = (
+        "the compressed stream ends early (a truncated .gz file)"
+        if isinstance(exc, EOFError)
+        else f"not a readable gzip file ({exc})"
+    )
+    return LogFormatError(f"{path}: {what}{after}")
+
+
 def detect_format(path: Path) -> str:
-    """``"blf"``, ``"asc"`` or ``"candump"``, from the content (suffixes can lie)."""
+    """``"blf"``, ``"asc"`` or ``"candump"``, from the content (suffixes can lie).
+
+    Raises :class:`LogFormatError` for a ``.gz`` file that is damaged in its first bytes."""
     opener = gzip.open if path.suffix.lower() == ".gz" else open
-    with opener(path, "rb") as stream:
-        head = stream.read(4096)
+    try:
+        with opener(path, "rb") as stream:
+            head = stream.read(4096)
+    except _GZIP_DAMAGE as exc:
+        raise _gzip_damaged(path, exc) from None
     if head.startswith(b"LOGG"):
         return "blf"
     for raw in head.splitlines():
@@ -359,11 +382,27 @@ def detect_format(path: Path) -> str:
     return "candump"
 
 
-def _read_python_can(reader: Iterable[can.Message]) -> Iterator[LogEntry]:
+_ASC_CLOCK_RE = re.compile(r"(\d{1,2}:\d{2}:\d{2})\.(\d{1,2})(?=\s)")
+
+
+class _AscReader(can.ASCReader):
+    """python-can's ASC reader taking a header time with one or two fraction digits as
+    python-can's writer wrote it: milliseconds without their zero padding (``.1`` is 1 ms,
+    not 100 ms; see :mod:`pywinch.logs.writer`)."""
+
+    @staticmethod
+    def _datetime_to_timestamp(datetime_string: str) -> float:
+        padded = _ASC_CLOCK_RE.sub(lambda m: f"{m[1]}.{int(m[2]):03d}", datetime_string)
+        return float(can.ASCReader._datetime_to_timestamp(padded))
+
+
+def _read_python_can(reader: Iterable[can.Message], path: Path) -> Iterator[LogEntry]:
     number = 0
     try:
         for number, message in enumerate(reader, 1):
             yield LogEntry(line=number, message=message, timestamp=message.timestamp)
+    except _GZIP_DAMAGE as exc:
+        raise _gzip_damaged(path, exc, f" after record {number}") from None
     except Exception as exc:  # python-can's readers raise many types on a damaged file
         yield LogEntry(
             line=number + 1,
@@ -391,9 +430,16 @@ def read_log(source: str | Path, stdin: TextIO | None = None) -> Iterator[LogEnt
     path = Path(source)
     kind = detect_format(path)
     if kind == "blf":
-        reader = can.BLFReader(path)
+        try:
+            reader = can.BLFReader(path)
+        except OSError:
+            raise
+        except Exception as exc:  # struct.error, BLFParseError, ValueError from its dates
+            # python-can reads the header with struct: a short or damaged one raises.
+            raise LogFormatError(f"{path}: not a readable BLF file: its header is "
+                                 f"short or damaged ({exc})") from None  # fmt: skip
         count = 0
-        for entry in _read_python_can(reader):
+        for entry in _read_python_can(reader, path):
             count += entry.message is not None
             yield entry
         expected = int(getattr(reader, "object_count", 0) or 0)
@@ -407,6 +453,12 @@ def read_log(source: str | Path, stdin: TextIO | None = None) -> Iterator[LogEnt
         return
     with _open_text(path) as text:
         if kind == "asc":
-            yield from _read_python_can(can.ASCReader(text, relative_timestamp=False))
-        else:
-            yield from read_candump_lines(text)
+            yield from _read_python_can(_AscReader(text, relative_timestamp=False), path)
+            return
+        line = 0
+        try:
+            for entry in read_candump_lines(text):
+                line = entry.line
+                yield entry
+        except _GZIP_DAMAGE as exc:
+            raise _gzip_damaged(path, exc, f" after line {line}") from None
