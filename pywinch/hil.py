@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import ctypes
 import errno
+import math
 import os
 import sys
 import threading
@@ -263,8 +264,8 @@ def simulate_to_log(
         raise UsageError(f"{output}: unknown log format '{suffix}' (one of {known})")
     sc = load_run_scenario(scenario, params_file)
     total = duration if duration is not None else sc.duration
-    if total <= 0:
-        raise UsageError("--duration must be > 0 s")
+    if not (math.isfinite(total) and total > 0):
+        raise UsageError(f"--duration must be a finite number > 0 s, not {total}")
     node = build_node(sc)
     n_ticks = round(total / node.tick_s)
     per_id: dict[int, int] = {}

@@ -4,7 +4,9 @@ share: a subcommand never imports another)."""
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+from collections.abc import Callable
 
 from pywinch.errors import UsageError
 from pywinch.injection import HandFrame, cansend_line, send_frame
@@ -18,12 +20,46 @@ __all__ = [
     "add_node_arguments",
     "check_log_path",
     "deliver",
+    "number",
     "print_json_record",
 ]
 
 
 #: A user-facing error: printed as ``pywinch CMD: error: ...`` with exit status 2.
 CliError = UsageError
+
+
+def number(
+    flag: str,
+    *,
+    above: float | None = None,
+    at_least: float | None = None,
+    at_most: float | None = None,
+    integer: bool = False,
+) -> Callable[[str], float]:
+    """The ``type=`` of a numeric option: the text as a finite float (an int with
+    ``integer``) within the bounds, else a :class:`UsageError` naming ``flag`` (the CLI prints
+    it as one line, exit status 2). ``nan``, ``inf`` and ``1e999`` are never accepted: an
+    option that is not a finite number makes no decision anyone can rely on."""
+
+    def convert(text: str) -> float:
+        try:
+            value: float = int(text, 0) if integer else float(text)
+        except ValueError:
+            what = "an integer" if integer else "a number"
+            raise UsageError(f"{flag}: {text!r} is not {what}") from None
+        if not math.isfinite(value):
+            raise UsageError(f"{flag} must be a finite number, not {text}")
+        if above is not None and not value > above:
+            raise UsageError(f"{flag} must be > {above:g}, not {text}")
+        if at_least is not None and not value >= at_least:
+            raise UsageError(f"{flag} must be >= {at_least:g}, not {text}")
+        if at_most is not None and not value <= at_most:
+            raise UsageError(f"{flag} must be <= {at_most:g}, not {text}")
+        return value
+
+    convert.__name__ = "int" if integer else "float"  # what argparse's messages call it
+    return convert
 
 
 def add_dbc_argument(parser: argparse.ArgumentParser) -> None:

@@ -3,10 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from pywinch.cli._common import add_dbc_argument
+from pywinch.diagnosis.session import DiagnosisSession
 
-__all__ = ["add_design_arguments"]
+__all__ = ["add_design_arguments", "print_not_computed"]
+
+
+def print_not_computed(command: str, session: DiagnosisSession) -> None:
+    """Say on standard error which residuals a reduced sensor set leaves out (never silent)."""
+    note = session.not_computed_note()
+    if note is not None:
+        print(f"pywinch {command}: {note}", file=sys.stderr)
 
 
 def add_design_arguments(parser: argparse.ArgumentParser, calibration: bool = True) -> None:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from pywinch.cli._common import add_bus_arguments, deliver
+from pywinch.cli._common import add_bus_arguments, deliver, number
 from pywinch.contract import Message
 from pywinch.dbc import load_dbc
 from pywinch.injection import acknowledge_frame, remember_ack_counter
@@ -34,7 +34,10 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "faults", nargs="*", metavar="FAULT", help="faults to acknowledge (default: all latched)"
     )
     parser.add_argument(
-        "--counter", type=int, default=None, help="rolling counter value 0..15 (default: next)"
+        "--counter",
+        type=number("--counter", integer=True),
+        default=None,
+        help="rolling counter value 0..15 (default: next)",
     )
     add_bus_arguments(parser)
     parser.set_defaults(func=run)

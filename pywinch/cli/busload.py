@@ -6,7 +6,7 @@ import argparse
 from dataclasses import asdict
 
 from pywinch.busload import compute_busload
-from pywinch.cli._common import CliError, print_json_record
+from pywinch.cli._common import CliError, number, print_json_record
 from pywinch.dbc import DbcError, load_dbc
 
 
@@ -22,10 +22,16 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     parser.add_argument("dbc", nargs="?", default=None, help="DBC file (default: packaged)")
     parser.add_argument(
-        "--bitrate", type=int, default=1_000_000, help="bit rate in bit/s (default 1000000)"
+        "--bitrate",
+        type=number("--bitrate", integer=True),
+        default=1_000_000,
+        help="bit rate in bit/s (default 1000000)",
     )
     parser.add_argument(
-        "--limit", type=float, default=70.0, help="load limit in %% to check against (default 70)"
+        "--limit",
+        type=number("--limit", above=0),
+        default=70.0,
+        help="load limit in %% to check against (default 70)",
     )
     parser.add_argument("--json", action="store_true", help="one JSON object per line")
     parser.set_defaults(func=run)

@@ -14,7 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from pywinch.cli._common import CliError, add_dbc_argument, print_json_record
+from pywinch.cli._common import CliError, add_dbc_argument, number, print_json_record
 from pywinch.diagnosis.calibration import calibrate_logs, write_calibration
 
 __all__ = ["add_parser", "run"]
@@ -39,18 +39,21 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     parser.add_argument(
         "--mtbfa-hours",
-        type=float,
+        type=number("--mtbfa-hours", above=0),
         default=8.0,
         help="target mean time between false alarms, hours (default 8)",
     )
     parser.add_argument(
         "--delta",
-        type=float,
+        type=number("--delta", above=0),
         default=1.0,
         help="change to detect, in healthy standard deviations (default 1)",
     )
     parser.add_argument(
-        "--window", type=int, default=50, help="decision window, samples (default 50 = 50 ms)"
+        "--window",
+        type=number("--window", at_least=5, integer=True),
+        default=50,
+        help="decision window, samples (default 50 = 50 ms)",
     )
     parser.add_argument("--force", action="store_true", help="overwrite an existing output")
     parser.add_argument("--json", action="store_true", help="one JSON object per residual")

@@ -72,6 +72,22 @@ def _entries(args: argparse.Namespace) -> Iterator[LogEntry]:
     yield from entries
 
 
+#: Lines without a frame held back before the first frame (then printed as they come).
+_HELD_LINES = 1000
+
+
+def _emit(
+    args: argparse.Namespace, decoder: FrameDecoder, rec: dict[str, Any], out: TextIO
+) -> None:
+    """Print one held record (a malformed line) as the loop would have."""
+    if args.csv is not None:
+        return
+    if args.json:
+        print_json_record(rec, out)
+    else:
+        out.write(decoder.format_text(rec) + "\n")
+
+
 def _csv_columns(decoder: FrameDecoder) -> list[str]:
     if decoder.signals is not None:
         return decoder.signals
@@ -99,11 +115,21 @@ def run(args: argparse.Namespace) -> int:
         writer = csv.writer(csv_stream)
         writer.writerow(["time", "line", "message", *columns])
     interrupted = False
+    # Lines that are no frame, held until the first frame: a file with no frame at all is
+    # not a CAN log (an error, not a page of "malformed" lines and exit status 0).
+    held: list[dict[str, Any]] | None = []
     try:
         for entry in _entries(args):
             rec = decoder.record(entry)
             if rec is None:
                 continue
+            if held is not None:
+                if rec["type"] == "malformed" and len(held) < _HELD_LINES:
+                    held.append(rec)
+                    continue
+                pending, held = held, None
+                for early in pending:
+                    _emit(args, decoder, early, out)
             if writer is not None:
                 if rec["type"] == "frame":
                     sig = rec["signals"]
@@ -127,6 +153,12 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if csv_stream is not None and csv_stream is not sys.stdout:
             csv_stream.close()
+    summary = decoder.summary
+    if summary.frames == 0 and summary.malformed and not interrupted:
+        raise CliError(
+            f"{'standard input' if live else args.file}: not a CAN log: none of its "
+            f"{summary.malformed} lines is a frame in a format pywinch reads (candump, ASC, BLF)"
+        )
     if args.json and writer is None:
         print_json_record(decoder.summary.as_record(), out)
     else:

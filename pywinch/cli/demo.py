@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 
+from pywinch.cli._common import number
 from pywinch.contract import Message
 from pywinch.demo import Demo, DemoStatus
 from pywinch.diagnosis.alarms import AlarmEvent
@@ -29,7 +30,9 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     parser.add_argument("--scenario", default="demo", help="scenario name or file (default demo)")
     parser.add_argument("--channel", default="pywinch-demo", help="virtual bus channel name")
-    parser.add_argument("--duration", type=float, default=None, help="plant seconds to run")
+    parser.add_argument(
+        "--duration", type=number("--duration", above=0), default=None, help="plant seconds to run"
+    )
     parser.set_defaults(func=run)
 
 

@@ -16,8 +16,8 @@ import sys
 from types import FrameType
 
 from pywinch.bus import BusError, open_bus
-from pywinch.cli._common import CliError, print_json_record
-from pywinch.cli._diagnosis import add_design_arguments
+from pywinch.cli._common import CliError, number, print_json_record
+from pywinch.cli._diagnosis import add_design_arguments, print_not_computed
 from pywinch.contract import Message
 from pywinch.diagnosis.alarms import AlarmEvent
 from pywinch.diagnosis.config import build_session, coverage
@@ -38,10 +38,12 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     parser.add_argument("-c", "--channel", default=None, help="channel (vcan0, can0, …)")
     add_design_arguments(parser)
     parser.add_argument("--listen-only", action="store_true", help="never send a frame")
-    parser.add_argument("--duration", type=float, default=None, help="stop after S seconds")
+    parser.add_argument(
+        "--duration", type=number("--duration", above=0), default=None, help="stop after S seconds"
+    )
     parser.add_argument(
         "--time-scale",
-        type=float,
+        type=number("--time-scale", above=0),
         default=1.0,
         metavar="X",
         help="plant time per wall-clock second of a time-scaled virtual winch "
@@ -104,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.time_scale > 0:
         raise CliError("--time-scale must be > 0")
     session, design = build_session(args)
+    print_not_computed("diagnose", session)
     stop = {"flag": False}
 
     def handler(signum: int, frame: FrameType | None) -> None:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import argparse
 
-from pywinch.cli._common import add_bus_arguments, deliver
+from pywinch.cli._common import add_bus_arguments, deliver, number
 from pywinch.contract import Message
 from pywinch.dbc import load_dbc
 from pywinch.injection import fault_injection_frame
@@ -36,14 +36,21 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         help="offset (add the value), scale (multiply by it) or set (replace by it)",
     )
     parser.add_argument(
-        "--value", type=float, default=None, help="fault magnitude in the faulted quantity's unit"
+        "--value",
+        type=number("--value"),
+        default=None,
+        help="fault magnitude in the faulted quantity's unit",
     )
     parser.add_argument(
-        "--onset", type=float, default=0.0, metavar="S", help="onset delay in s (0.1 s steps)"
+        "--onset",
+        type=number("--onset", at_least=0),
+        default=0.0,
+        metavar="S",
+        help="onset delay in s (0.1 s steps)",
     )
     parser.add_argument(
         "--ramp",
-        type=float,
+        type=number("--ramp", at_least=0),
         default=None,
         metavar="S",
         help="ramp the fault in linearly over S seconds (0.1 s steps) instead of a step",

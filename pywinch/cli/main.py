@@ -54,7 +54,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = next((a for a in args_list if not a.startswith("-")), "")
     # Only the command that runs is imported; the others are listed by their summaries.
     parser = build_parser(command)
-    args = parser.parse_args(args_list)
+    try:
+        # An option's type (cli._common.number) raises a pywinch Error for a value out of
+        # range or not finite: the same one line as any other wrong input.
+        args = parser.parse_args(args_list)
+    except Error as exc:
+        print(f"pywinch {command}: error: {exc}", file=sys.stderr)
+        return 2
     try:
         status: int = args.func(args)
     except Error as exc:

@@ -28,8 +28,8 @@ from rich.console import Console
 from rich.live import Live
 
 from pywinch.bus import BusError, open_bus
-from pywinch.cli._common import CliError
-from pywinch.cli._diagnosis import add_design_arguments
+from pywinch.cli._common import CliError, number
+from pywinch.cli._diagnosis import add_design_arguments, print_not_computed
 from pywinch.diagnosis.config import build_session
 from pywinch.monitor_view import (
     BusCounter,
@@ -54,17 +54,30 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     parser.add_argument("-c", "--channel", required=True, help="channel (can0, vcan0, …)")
     parser.add_argument("-i", "--interface", default="socketcan",
                         help="python-can interface (default socketcan)")  # fmt: skip
-    parser.add_argument("--bitrate", type=int, default=1_000_000,
-                        help="the bus's bit rate for the load estimate (default 1000000); the "
-                        "interface is not reconfigured")  # fmt: skip
-    parser.add_argument("--duration", type=float, default=None, metavar="S",
-                        help="stop after S seconds (with --once: when to take the snapshot, "
-                        "default 5)")  # fmt: skip
+    parser.add_argument(
+        "--bitrate",
+        type=number("--bitrate", above=0, integer=True),
+        default=1_000_000,
+        help="the bus's bit rate for the load estimate (default 1000000); the "
+        "interface is not reconfigured",
+    )
+    parser.add_argument(
+        "--duration",
+        type=number("--duration", above=0),
+        default=None,
+        metavar="S",
+        help="stop after S seconds (with --once: when to take the snapshot, default 5)",
+    )
     parser.add_argument("--once", action="store_true",
                         help="print one dashboard after --duration seconds and exit")  # fmt: skip
-    parser.add_argument("--time-scale", type=float, default=1.0, metavar="X",
-                        help="plant time per wall-clock second of a time-scaled virtual winch "
-                        "(stretches the sensor timeouts)")  # fmt: skip
+    parser.add_argument(
+        "--time-scale",
+        type=number("--time-scale", above=0),
+        default=1.0,
+        metavar="X",
+        help="plant time per wall-clock second of a time-scaled virtual winch "
+        "(stretches the sensor timeouts)",
+    )
     add_design_arguments(parser)
     parser.set_defaults(func=run)
 
@@ -78,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
     if args.bitrate <= 0:
         raise CliError("--bitrate must be > 0")
     session, _ = build_session(args)
+    print_not_computed("monitor", session)
     fault_descriptions()  # load now, not in the first refresh
     try:
         bus = open_bus(args.interface, args.channel)

@@ -16,7 +16,6 @@ retried until the next tick is due), account the work time, wake-up lateness and
 from __future__ import annotations
 
 import argparse
-import json
 import signal
 import sys
 import threading
@@ -24,7 +23,7 @@ import time
 from types import FrameType
 
 from pywinch.bus import open_bus
-from pywinch.cli._common import CliError, add_node_arguments
+from pywinch.cli._common import CliError, add_node_arguments, number, print_json_record
 from pywinch.contract import Message, Signal
 from pywinch.hil import HostOptions, build_node, load_run_scenario, request_rt, serve
 
@@ -48,12 +47,17 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     parser.add_argument("--fd", action="store_true", help="send CAN FD frames")
     parser.add_argument(
         "--time-scale",
-        type=float,
+        type=number("--time-scale", at_least=0),
         default=1.0,
         metavar="X",
         help="plant seconds per wall-clock second (default 1; 0 = as fast as possible)",
     )
-    parser.add_argument("--duration", type=float, metavar="S", help="stop after S s of plant time")
+    parser.add_argument(
+        "--duration",
+        type=number("--duration", above=0),
+        metavar="S",
+        help="stop after S s of plant time",
+    )
     parser.add_argument(
         "--allow-fault-injection",
         action="store_true",
@@ -66,7 +70,11 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     parser.add_argument("--rt", action="store_true", help="ask for SCHED_FIFO and mlockall")
     parser.add_argument(
-        "--report", type=float, default=0.0, metavar="S", help="status line every S s (0: off)"
+        "--report",
+        type=number("--report", at_least=0),
+        default=0.0,
+        metavar="S",
+        help="status line every S s (0: off)",
     )
     parser.add_argument("--json", action="store_true", help="reports and summary as JSON lines")
     parser.set_defaults(func=run)
@@ -114,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         stats = node.stats()
         record = {"type": "summary", "status": how, "wall_s": wall, "time": node.time}
-        print(json.dumps(record | {Signal.drive_state: node.state} | stats))
+        print_json_record(record | {Signal.drive_state: node.state} | stats)
     else:
         print(f"{opts.prog}: {how} after {wall:.3f} s wall clock\n{node.summary()}", end="")
     return status

@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pywinch.cli._common import CliError, check_log_path
+from pywinch.cli._common import CliError, check_log_path, number
 from pywinch.cli._diagnosis import add_design_arguments
 from pywinch.plots import plot_log, save_figure
 
@@ -50,7 +50,12 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
                         help="decoded signals to draw below the residuals, "
                         "comma-separated")  # fmt: skip
     parser.add_argument("--title", default=None, help="figure title (default: the log's name)")
-    parser.add_argument("--dpi", type=float, default=80.0, help="PNG resolution (default 80)")
+    parser.add_argument(
+        "--dpi",
+        type=number("--dpi", above=0, at_most=2400),
+        default=80.0,
+        help="PNG resolution (default 80)",
+    )
     parser.add_argument("--force", action="store_true", help="overwrite an existing figure")
     add_design_arguments(parser)
     parser.set_defaults(func=run)

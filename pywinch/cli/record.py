@@ -21,7 +21,7 @@ from types import FrameType
 from typing import Any
 
 from pywinch.bus import open_bus
-from pywinch.cli._common import CliError
+from pywinch.cli._common import CliError, number
 from pywinch.logs.recorder import enlarge_receive_buffer, record
 from pywinch.logs.writer import LOG_SUFFIXES, open_writer
 
@@ -42,7 +42,11 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     parser.add_argument("out", metavar="OUT.log|.asc|.blf", help="file to write")
     parser.add_argument(
-        "--duration", type=float, default=None, metavar="S", help="stop after S seconds"
+        "--duration",
+        type=number("--duration"),
+        default=None,
+        metavar="S",
+        help="stop after S seconds",
     )
     parser.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
     parser.set_defaults(func=run)

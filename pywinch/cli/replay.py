@@ -13,8 +13,8 @@ import os
 import sys
 from typing import Any
 
-from pywinch.cli._common import print_json_record
-from pywinch.cli._diagnosis import add_design_arguments
+from pywinch.cli._common import number, print_json_record
+from pywinch.cli._diagnosis import add_design_arguments, print_not_computed
 from pywinch.contract import Signal
 from pywinch.diagnosis.alarms import AlarmEvent
 from pywinch.diagnosis.replay import ReplayResult, replay_log
@@ -34,7 +34,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     add_design_arguments(parser)
     parser.add_argument(
         "--time-scale",
-        type=float,
+        type=number("--time-scale", above=0),
         default=1.0,
         metavar="X",
         help="the log was recorded from a virtual winch run at X times real time "
@@ -96,6 +96,7 @@ def _replay(args: argparse.Namespace) -> ReplayResult:
 def run(args: argparse.Namespace) -> int:
     """Replay and print; exit status 1 when an alarm was raised, 0 when none."""
     result = _replay(args)
+    print_not_computed("replay", result.session)
     faults = result.session.diag.design.faults
     raised = [e for e in result.events if e.kind == "raised"]
     rel = result.plant_time
@@ -154,6 +155,9 @@ def run(args: argparse.Namespace) -> int:
         f"frames lost {st.lost}, invalid {st.invalid}, late {st.late}; log lines malformed "
         f"{p.malformed}, error frames {p.error_frames}\n"
     )
+    backwards = p.backwards_note()
+    if backwards is not None:
+        out.write(f"log: {backwards}\n")
     final = result.isolation()
     out.write(
         f"result: {final.outcome_name}"

@@ -18,7 +18,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from pywinch.cli._common import CliError, add_node_arguments, print_json_record
+from pywinch.cli._common import CliError, add_node_arguments, number, print_json_record
 from pywinch.contract import Message
 from pywinch.hil import simulate_to_log
 
@@ -35,7 +35,12 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     parser.add_argument("scenario", help="scenario TOML file or shipped scenario name")
     parser.add_argument("-o", "--output", required=True, help="log file: .log, .asc or .blf")
-    parser.add_argument("--duration", type=float, metavar="S", help="plant seconds to simulate")
+    parser.add_argument(
+        "--duration",
+        type=number("--duration", above=0),
+        metavar="S",
+        help="plant seconds to simulate",
+    )
     add_node_arguments(parser)
     parser.add_argument("--channel", default="vcan0", help="channel name in a .log (vcan0)")
     parser.add_argument("--force", action="store_true", help="overwrite an existing output")

@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from pywinch.cli._common import CliError
+from pywinch.cli._common import CliError, number
 
 _SENSORS_HELP = (
     "sensor set: '--sensors=-v_a,-v_b' drops (write '=' when the list starts with '-'), "
@@ -44,14 +44,14 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     parser.add_argument(
         "--max-derivative",
-        type=int,
+        type=number("--max-derivative", at_least=0, integer=True),
         default=2,
         metavar="N",
         help="highest derivative of a measurement a residual may need (default 2)",
     )
     parser.add_argument(
         "--max-constraints",
-        type=int,
+        type=number("--max-constraints", at_least=1, integer=True),
         default=26,
         metavar="N",
         help="largest MSO set the structural best considers (default 26, the thesis's "

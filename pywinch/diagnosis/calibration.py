@@ -24,6 +24,7 @@ import numpy as np
 from cantools.database.can import Database
 
 from pywinch.dbc import load_dbc
+from pywinch.diagnosis.assembly import measurement_streams
 from pywinch.diagnosis.config import load_config
 from pywinch.diagnosis.cusum import Cusum, threshold_for_arl
 from pywinch.diagnosis.design import Calibration, DiagnosisDesign, ResidualCalibration
@@ -230,6 +231,26 @@ def calibrate(
     return CalibrationReport(cal, counts, lag1, check)
 
 
+def _check_dbc_measurements(db: Database, dbc: str | None) -> None:
+    """Every generator of the library is calibrated: the DBC must carry every measurement
+    they read (a renamed signal is named here, not a KeyError deep in a filter)."""
+    name = dbc or "the shipped DBC"
+    try:
+        carried = set(measurement_streams(db))
+    except KeyError as exc:
+        raise UsageError(
+            f"{name}: the DBC does not carry what the diagnosis needs: {exc}"
+        ) from None
+    lacking = {r: sorted(set(g.measurements) - carried) for r, g in GENERATORS.items()}
+    lacking = {r: ms for r, ms in lacking.items() if ms}
+    if lacking:
+        missing = sorted({m for ms in lacking.values() for m in ms})
+        raise UsageError(
+            f"{name}: the DBC carries no signal {', '.join(missing)}, which residual(s) "
+            f"{', '.join(lacking)} need; calibrate with the winch's DBC"
+        )
+
+
 def calibrate_logs(
     logs: Sequence[str | Path],
     *,
@@ -246,6 +267,7 @@ def calibrate_logs(
     for log in logs:
         check_log_path(log)
     db = load_dbc(dbc)
+    _check_dbc_measurements(db, dbc)
     model = load_config(config).model
     runs: list[Frames] = []
     for log in logs:
