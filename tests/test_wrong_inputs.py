@@ -324,7 +324,7 @@ def test_numeric_option_bounds(
 def test_calibrate_mtbfa_hours_inf(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     out = tmp_path / "c.toml"
     argv = ["calibrate", str(HEALTHY), "-o", str(out), "--mtbfa-hours", "inf"]
-    _fails(capsys, argv, "--mtbfa-hours must be a finite number, not inf")
+    _fails(capsys, argv, "--mtbfa-hours: inf is not a finite number")
     assert not out.exists()
 
 

@@ -49,7 +49,7 @@ def number(
             what = "an integer" if integer else "a number"
             raise UsageError(f"{flag}: {text!r} is not {what}") from None
         if not math.isfinite(value):
-            raise UsageError(f"{flag} must be a finite number, not {text}")
+            raise UsageError(f"{flag}: {text} is not a finite number")
         if above is not None and not value > above:
             raise UsageError(f"{flag} must be > {above:g}, not {text}")
         if at_least is not None and not value >= at_least:
