@@ -104,6 +104,27 @@ target_include_directories(winch_plant SYSTEM PRIVATE ${PYWINCH_TOMLPP_INCLUDE})
 set_source_files_properties(cpp/plant/scenario.cpp PROPERTIES
   COMPILE_DEFINITIONS "TOML_HEADER_ONLY=1;TOML_EXCEPTIONS=1")
 
+# ---- build id: which sources and toolchain this _core was built from ---------------------
+# A hash of every C++ source, the bus contract and the code generators, with the compiler,
+# build type and SUNDIALS version: two builds with the same id run the same plant and codecs
+# (pywinch.executor checks it on every worker before a campaign). Every input is a configure
+# dependency, so an edited source re-runs the hash.
+file(GLOB_RECURSE PYWINCH_ID_INPUTS CONFIGURE_DEPENDS
+  ${CMAKE_CURRENT_SOURCE_DIR}/cpp/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/cpp/*.hpp)
+list(SORT PYWINCH_ID_INPUTS)
+list(APPEND PYWINCH_ID_INPUTS ${PYWINCH_DBC} ${CMAKE_CURRENT_SOURCE_DIR}/tools/gen_codec_table.py
+  ${CMAKE_CURRENT_SOURCE_DIR}/tools/gen_contract.py ${CMAKE_CURRENT_SOURCE_DIR}/CMakeLists.txt)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PYWINCH_ID_INPUTS})
+set(PYWINCH_ID_TEXT "${CMAKE_CXX_COMPILER_ID} ${CMAKE_CXX_COMPILER_VERSION} ${CMAKE_BUILD_TYPE} SUNDIALS ${SUNDIALS_VERSION}")
+foreach(_input IN LISTS PYWINCH_ID_INPUTS)
+  file(SHA256 ${_input} _hash)
+  file(RELATIVE_PATH _rel ${CMAKE_CURRENT_SOURCE_DIR} ${_input})
+  string(APPEND PYWINCH_ID_TEXT "\n${_rel} ${_hash}")
+endforeach()
+string(SHA256 PYWINCH_ID_HASH "${PYWINCH_ID_TEXT}")
+string(SUBSTRING ${PYWINCH_ID_HASH} 0 16 PYWINCH_BUILD_ID)
+message(STATUS "pywinch _core build id ${PYWINCH_BUILD_ID}")
+
 # ---- pybind11 module (thin) ---------------------------------------------------------------
 set(PYBIND11_FINDPYTHON ON)
 find_package(pybind11 CONFIG REQUIRED)
@@ -111,7 +132,8 @@ pybind11_add_module(_core MODULE cpp/bindings/module.cpp cpp/bindings/spec_bindi
   cpp/bindings/plant_bindings.cpp cpp/bindings/node_bindings.cpp)
 target_link_libraries(_core PRIVATE winch_plant)
 target_compile_options(_core PRIVATE ${PYWINCH_WARNINGS})
-target_compile_definitions(_core PRIVATE PYWINCH_VERSION="${PROJECT_VERSION}")
+target_compile_definitions(_core PRIVATE PYWINCH_VERSION="${PROJECT_VERSION}"
+  PYWINCH_BUILD_ID="${PYWINCH_BUILD_ID}")
 
 # ---- winch-plant executable ---------------------------------------------------------------
 add_executable(winch-plant cpp/app/winch_plant.cpp)

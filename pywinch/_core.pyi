@@ -10,6 +10,7 @@ import numpy.typing as npt
 from pywinch.errors import Error
 
 __version__: str
+build_id: str
 sundials_version: str
 
 class CvodeError(Error, RuntimeError): ...

@@ -147,6 +147,8 @@ void bind_node(py::module_& m);   // node_bindings.cpp
 PYBIND11_MODULE(_core, m) {
   m.doc() = "pywinch C++ core: generated CAN codecs, the CVODE integrator and the winch plant";
   m.attr("__version__") = PYWINCH_VERSION;
+  // The hash of the sources and toolchain this module was built from (CMakeLists.txt).
+  m.attr("build_id") = PYWINCH_BUILD_ID;
   m.attr("sundials_version") = ws::CvodeIntegrator::sundials_version();
 
   py::register_exception<ws::CvodeError>(m, "CvodeError",
