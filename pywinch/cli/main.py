@@ -19,6 +19,7 @@ _COMMANDS: tuple[tuple[str, str], ...] = (  # (command = its module, summary)
     ("simulate", "run a scenario faster than real time into a candump/ASC/BLF log"),
     ("diagnose", "the diagnosis service on a live CAN bus (alarms and heartbeat frames)"),
     ("replay", "run the diagnosis offline over a CAN log and print the alarm timeline"),
+    ("campaign", "a fault campaign from a TOML spec: detection, isolation, false-alarm metrics"),
     ("calibrate", "CUSUM thresholds from healthy logs for a target false-alarm rate"),
     ("structure", "structural analysis: redundancy, MSO, isolability, residual set"),
     ("decode", "decode candump/ASC/BLF logs or stdin with the DBC"),

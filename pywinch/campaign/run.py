@@ -1,0 +1,217 @@
+"""One campaign case in memory: the C++ plant node → its frames → a DiagnosisSession.
+
+No log file is written: the node's frames (the ones ``pywinch simulate`` would write, fault
+injection frames included) go as arrays into the same offline replay the ``pywinch replay``
+command uses (:func:`pywinch.diagnosis.replay.replay_arrays`, the numpy fast path; a run
+the fast path cannot take, such as a payload change, goes frame by frame). The session
+starts with the model at the case's payload, as a service configured for that winch does.
+
+:func:`run_case` returns a :class:`CaseResult` as a plain dict (small, picklable, JSON):
+detected?, detection delay, the first and final isolation outcome and candidate set, the
+leading candidate, its confidence and the size estimates when the session reports them
+(None when the isolation in use has no such fields), the false alarms with their times,
+frame counts, and per residual its healthy margin (largest CUSUM / threshold before the
+onset, upcrossings of 1/4, 1/2, 3/4 of the threshold) and its firing time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Mapping, Sequence
+from functools import cache
+from typing import Any
+
+import numpy as np
+
+from pywinch.campaign.spec import Case
+from pywinch.dbc import default_dbc
+from pywinch.diagnosis.alarms import AlarmEvent
+from pywinch.diagnosis.design import Calibration, DiagnosisDesign, load_calibration, load_design
+from pywinch.diagnosis.detection import WindowResult
+from pywinch.diagnosis.isolation import Isolation
+from pywinch.diagnosis.model import nominal_model
+from pywinch.diagnosis.replay import ReplayResult, replay, replay_arrays
+from pywinch.diagnosis.session import DiagnosisSession, Frame
+from pywinch.hil import build_node
+from pywinch.logs.arrays import FrameArrays
+
+__all__ = ["LEVELS", "isolation_record", "run_case"]
+
+#: Fractions of a residual's threshold whose upcrossings are counted (the healthy margin).
+LEVELS = (0.25, 0.5, 0.75)
+#: Fields a richer isolation may carry (ranked candidates, confidence, size estimates);
+#: recorded when present, None when not.
+_OPTIONAL = ("leading", "confidence", "confidences", "estimates", "significance")
+_ALARM_KINDS = ("raised", "updated")
+
+
+@cache
+def _design() -> tuple[DiagnosisDesign, Calibration]:
+    return load_design(), load_calibration()
+
+
+def _jsonable(value: Any) -> Any:
+    """Dataclasses, mappings, tuples and numpy scalars as JSON values."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple | set | frozenset):
+        items = sorted(value) if isinstance(value, set | frozenset) else value
+        return [_jsonable(v) for v in items]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
+def isolation_record(iso: Isolation) -> dict[str, Any]:
+    """What the session reports in an isolation: outcome, candidate set, and the leading
+    candidate, confidence and estimates when its isolation has them (else None)."""
+    record: dict[str, Any] = {
+        "outcome": iso.outcome_name,
+        "candidates": list(iso.candidates),
+    }
+    for name in _OPTIONAL:
+        record[name] = _jsonable(getattr(iso, name, None))
+    return record
+
+
+def _node_arrays(case: Case) -> tuple[FrameArrays, list[Frame] | None, float]:
+    """The case's frames as arrays (classical frames only), and the plant's wall time."""
+    started = time.perf_counter()
+    node = build_node(case.scenario())
+    ticks = round(case.duration / node.tick_s)
+    out = node.run_unpaced(ticks, True)
+    keep = ~np.asarray(out["is_extended"], dtype=bool)
+    data = np.ascontiguousarray(out["data"])[keep].astype(np.uint8)
+    lens = np.asarray(out["len"], dtype=np.int64)[keep]
+    payload = np.zeros(len(data), dtype=np.uint64)
+    for k in range(min(8, data.shape[1] if data.ndim == 2 else 0)):
+        payload |= data[:, k].astype(np.uint64) << np.uint64(8 * k)
+    fa = FrameArrays(
+        np.asarray(out["time"], dtype=np.float64)[keep],
+        np.asarray(out["id"], dtype=np.int64)[keep],
+        lens,
+        payload,
+    )
+    return fa, None, time.perf_counter() - started
+
+
+def _as_frames(fa: FrameArrays) -> list[Frame]:
+    out: list[Frame] = []
+    for t, fid, n, pay in zip(
+        fa.time.tolist(), fa.frame_id.tolist(), fa.length.tolist(), fa.payload.tolist(), strict=True
+    ):
+        out.append((t, fid, int(pay).to_bytes(8, "little")[:n]))
+    return out
+
+
+def _diagnose(case: Case, fa: FrameArrays) -> ReplayResult:
+    design, calibration = _design()
+    session = DiagnosisSession(
+        default_dbc(),
+        design,
+        calibration,
+        nominal_model({"m_pl": case.payload_kg}),
+        record=True,
+    )
+    result = replay_arrays(session, fa)
+    if result is None:  # not a clean single-payload run: the frame-by-frame path
+        result = replay(session, _as_frames(fa), fast=False)
+    return result
+
+
+def _crossings(values: Sequence[float], level: float) -> int:
+    """Upcrossings of ``level`` (a CUSUM restarting below it and rising above again)."""
+    above = np.asarray(values) > level
+    if not len(above):
+        return 0
+    return int(above[0]) + int(np.count_nonzero(above[1:] & ~above[:-1]))
+
+
+def _residual_stats(
+    windows: Sequence[WindowResult], thresholds: Mapping[str, float], until: float
+) -> dict[str, dict[str, Any]]:
+    """Per residual, over the healthy part (windows ending before ``until``): the largest
+    CUSUM / threshold and |z|, and the upcrossings of each level of :data:`LEVELS`."""
+    out: dict[str, dict[str, Any]] = {}
+    healthy = [w for w in windows if w.time <= until]
+    for r, h in thresholds.items():
+        ratio = [w.cusum[r] / h for w in healthy if r in w.cusum]
+        z = [abs(w.features[r]) for w in healthy if r in w.features]
+        out[r] = {
+            "max_cusum_ratio": max(ratio) if ratio else None,
+            "max_abs_z": max(z) if z else None,
+            "windows": len(ratio),
+            "crossings": {f"{lv:g}": _crossings(ratio, lv) for lv in LEVELS},
+        }
+    return out
+
+
+def _alarm(ev: AlarmEvent) -> dict[str, Any]:
+    return {
+        "time": round(ev.time, 6),
+        "event": ev.kind,
+        "residuals": list(ev.residuals),
+        **isolation_record(ev.isolation),
+    }
+
+
+def run_case(case: Case) -> dict[str, Any]:
+    """Simulate and diagnose one case; its :class:`CaseResult`-shaped record (see the
+    module docstring). Raises on a scenario the core refuses (the executor reports it)."""
+    fa, _, plant_s = _node_arrays(case)
+    started = time.perf_counter()
+    result = _diagnose(case, fa)
+    diag_s = time.perf_counter() - started
+    diag = result.session.diag
+    onset = case.onset if not case.healthy else float("inf")
+    alarms = [e for e in result.events if e.kind in _ALARM_KINDS]
+    false_alarms = [e for e in result.events if e.kind == "raised" and e.time < onset]
+    after = [e for e in alarms if e.time >= onset]
+    first = after[0] if after else None
+    final = diag.isolation()
+    thresholds = {r: c.threshold for r, c in diag.cusums.items()}
+    detections = [
+        {"time": round(d.time, 6), "residual": d.residual} for d in diag.detections
+    ]
+    st = result.stats
+    record: dict[str, Any] = {
+        "id": case.id,
+        "status": "ok",
+        "healthy": case.healthy,
+        "fault": case.fault,
+        "mode": case.mode,
+        "value": case.value,
+        "fraction": case.fraction,
+        "shape": case.shape,
+        "onset": None if case.healthy else case.onset,
+        "ramp_time": case.ramp_time,
+        "magnitude": case.magnitude,
+        "unit": case.unit,
+        "profile": case.profile_name,
+        "payload_kg": case.payload_kg,
+        "depth_m": case.depth_m,
+        "seed": case.seed,
+        "duration": case.duration,
+        "detected": first is not None,
+        "detection_time": round(first.time, 6) if first is not None else None,
+        "delay": round(first.time - case.onset, 6) if first is not None else None,
+        "first": isolation_record(first.isolation) if first is not None else None,
+        "final": isolation_record(final) if first is not None else None,
+        "false_alarms": [_alarm(e) for e in false_alarms],
+        "alarms": [_alarm(e) for e in alarms],
+        "detections": detections,
+        "frames": result.frames,
+        "samples": result.samples,
+        "frames_lost": st.lost,
+        "frames_invalid": st.invalid,
+        "fast_path": result.fast,
+        "residuals": _residual_stats(diag.windows, thresholds, onset),
+        "plant_s": round(plant_s, 3),
+        "diagnosis_s": round(diag_s, 3),
+    }
+    return record
