@@ -25,10 +25,10 @@ to :func:`make_executor`'s executor and consume :class:`Outcome` s as they compl
 from __future__ import annotations
 
 import concurrent.futures as cf
-from abc import ABC, abstractmethod
 import multiprocessing
 import os
 import traceback
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
@@ -210,11 +210,12 @@ class DaskExecutor(Executor):
 
     def __init__(self, scheduler: str, *, timeout: float = 30.0) -> None:
         try:
-            from distributed import Client
+            import distributed
         except ImportError as exc:  # pragma: no cover - distributed is a dependency
             raise ExecutorError(f"--scheduler needs the distributed package: {exc}") from None
+        self._dask: Any = distributed  # untyped: its calls go through Any
         try:
-            self._client = Client(scheduler, timeout=timeout)
+            self._client: Any = self._dask.Client(scheduler, timeout=timeout)
         except (OSError, TimeoutError) as exc:
             raise ExecutorError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
         try:
@@ -228,15 +229,13 @@ class DaskExecutor(Executor):
 
     def map_unordered(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[Outcome[R]]:
         """Every item's outcome, in completion order."""
-        from distributed import as_completed
-
         if not items:
             return
         futures = self._client.map(partial(_guarded, fn), list(items), pure=False)
         self._futures = futures
         index = {fut.key: k for k, fut in enumerate(futures)}
         try:
-            for fut in as_completed(futures):
+            for fut in self._dask.as_completed(futures):
                 yield _outcome(index[fut.key], fut)
                 fut.release()
         finally:

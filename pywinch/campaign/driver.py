@@ -22,7 +22,7 @@ from typing import Any
 from pywinch.campaign.metrics import compute_metrics
 from pywinch.campaign.report import write_report
 from pywinch.campaign.run import run_case
-from pywinch.campaign.spec import Case, CampaignSpec, SpecError, expand, load_spec
+from pywinch.campaign.spec import CampaignSpec, Case, expand, load_spec
 from pywinch.errors import UsageError
 from pywinch.executor import build_info, make_executor
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -61,8 +61,11 @@ def _delay(records: Sequence[Mapping[str, Any]], faults: Sequence[str], path: Pa
     groups = {"full": "step, full magnitude", "ramp": "ramp to full over its ramp time"}
     data = {
         g: [
-            [float(r["delay"]) for r in records if r.get("fault") == f and r.get("detected")
-             and group_of(r) == g]  # fmt: skip
+            [
+                float(r["delay"])
+                for r in records
+                if r.get("fault") == f and r.get("detected") and group_of(r) == g
+            ]
             for f in faults
         ]
         for g in groups
@@ -141,7 +144,7 @@ def _margins(records: Sequence[Mapping[str, Any]], path: Path) -> bool:
 
 def _fmt(v: Any, digits: int = 3) -> str:
     if v is None:
-        return "–"
+        return "-"
     if isinstance(v, float):
         if math.isinf(v):
             return "∞"
@@ -190,7 +193,7 @@ def _markdown(
             iso = d["isolation"]
             lines.append(
                 f"| {g} | {d['cases']} | {d['rate']:.3f} | {d['faults_detected']}/{d['faults']}"
-                f" | {', '.join(d['faults_missed']) or '–'} | {_fmt(d['delay']['median'])} | "
+                f" | {', '.join(d['faults_missed']) or '-'} | {_fmt(d['delay']['median'])} | "
                 f"{_fmt(d['delay']['p90'])} | {_fmt(iso['true_in_set'])} | "
                 f"{_fmt(iso['unique_correct'])} | {iso['wrong_single']} | "
                 f"{_fmt(iso['mean_set_size'])} |"
@@ -276,7 +279,7 @@ def write_report(
     figures: list[str] = []
     if plots:
         ok = [r for r in records if r.get("status") == "ok"]
-        makers = {
+        makers: dict[str, Callable[[Path], bool]] = {
             "confusion.png": lambda p: _confusion(metrics, p),
             "delay.png": lambda p: _delay(ok, metrics["faults"], p),
             "detection_vs_magnitude.png": lambda p: _vs_magnitude(metrics, p),

@@ -175,9 +175,7 @@ def run_case(case: Case) -> dict[str, Any]:
     first = after[0] if after else None
     final = diag.isolation()
     thresholds = {r: c.threshold for r, c in diag.cusums.items()}
-    detections = [
-        {"time": round(d.time, 6), "residual": d.residual} for d in diag.detections
-    ]
+    detections = [{"time": round(d.time, 6), "residual": d.residual} for d in diag.detections]
     st = result.stats
     record: dict[str, Any] = {
         "id": case.id,

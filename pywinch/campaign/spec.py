@@ -382,9 +382,7 @@ def _matrix(
     duration: float,
     settle: float,
 ) -> MatrixSpec:
-    rd.known(
-        m, key, {"fractions", "shapes", "ramp_time", "onsets", "seeds", "profiles", "faults"}
-    )
+    rd.known(m, key, {"fractions", "shapes", "ramp_time", "onsets", "seeds", "profiles", "faults"})
     onsets = rd.numbers(m, f"{key}.onsets", [max(10.0, settle)], nonnegative=True)
     for k, onset in enumerate(onsets):
         if onset < settle:
@@ -427,8 +425,15 @@ def parse_spec(data: Mapping[str, Any], source: str = "spec") -> CampaignSpec:
         raise rd.fail("matrix", "missing: the [[faults]] need a [matrix] to cross them with")
     names = [f.fault for f in faults]
     matrices = tuple(
-        _matrix(rd, b, "matrix" if isinstance(raw, dict) else f"matrix[{k}]", profiles, names,
-                duration, settle)
+        _matrix(
+            rd,
+            b,
+            "matrix" if isinstance(raw, dict) else f"matrix[{k}]",
+            profiles,
+            names,
+            duration,
+            settle,
+        )
         for k, b in enumerate(blocks)
     )
     healthy = None
