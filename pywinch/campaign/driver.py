@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import random
 import subprocess
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -119,8 +120,14 @@ def run_campaign(
     scheduler: str | None = None,
     progress: Progress | None = None,
     plots: bool = True,
+    report_only: bool = False,
 ) -> CampaignRun:
-    """Run (or resume) the campaign of ``spec_path`` into ``out_dir`` and write its report."""
+    """Run (or resume) the campaign of ``spec_path`` into ``out_dir`` and write its report
+    (``report_only``: the report of the cases found done in ``out_dir``, none run).
+
+    The pending cases are handed out in an order shuffled by the campaign seed, so the
+    cases done when a campaign is interrupted are a uniform sample of the grid and a
+    partial report is not biased towards the first faults or profiles."""
     path = Path(spec_path)
     spec = load_spec(path)
     cases = expand(spec)
@@ -131,9 +138,15 @@ def run_campaign(
         raise UsageError(f"{out}: cannot create: {exc.strerror}") from None
     spec_hash = _spec_hash(path)
     done = _done(out, spec_hash, {c.id for c in cases})
-    header = {"spec": str(path), "spec_hash": spec_hash, "name": spec.name} | provenance()
+    header = {
+        "spec": str(path),
+        "spec_hash": spec_hash,
+        "name": spec.name,
+        "spec_cases": len(cases),
+    } | provenance()
     (out / HEADER_FILE).write_text(json.dumps(header, indent=2) + "\n", encoding="utf-8")
-    pending = [c for c in cases if c.id not in done]
+    pending = [c for c in cases if c.id not in done] if not report_only else []
+    random.Random(spec.seed).shuffle(pending)
     records = dict(done)
     # Only the good records are kept (a failed case runs again), then each new one is
     # appended as it completes.

@@ -175,6 +175,14 @@ def _markdown(
         "CPU).",
         "",
     ]
+    total = int(header.get("spec_cases") or m["cases"])
+    if m["cases"] < total:
+        lines += [
+            f"**Partial: {m['cases']} of the spec's {total} cases** (the campaign was "
+            "interrupted; cases run in a shuffled order, so these are a uniform sample of "
+            "the grid; the same command resumes it).",
+            "",
+        ]
     if m["targets"]:
         lines += ["## Targets", "", "| target | goal | measured | |", "|---|---|---|---|"]
         for t in m["targets"]:

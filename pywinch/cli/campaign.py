@@ -45,6 +45,10 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     parser.add_argument("--list", action="store_true", help="print the cases and exit")
     parser.add_argument("--no-plots", action="store_true", help="no PNG figures")
     parser.add_argument(
+        "--report-only", action="store_true",
+        help="run no case: the report of the cases already in DIR (an interrupted campaign)",
+    )  # fmt: skip
+    parser.add_argument(
         "--json", action="store_true", help="one JSON object per case, then the metrics"
     )
     parser.set_defaults(func=run)
@@ -124,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
             scheduler=args.scheduler,
             progress=progress,
             plots=not args.no_plots,
+            report_only=args.report_only,
         )
     finally:
         progress.end()
