@@ -71,26 +71,36 @@ def _spec_hash(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
 
 
-def _done(out: Path, spec_hash: str, ids: set[str]) -> dict[str, dict[str, Any]]:
-    """The successful records already in ``out`` (for the same spec), by case id."""
+def _previous(out: Path, spec_hash: str) -> dict[str, Any]:
+    """The header of the results already in ``out``; refused if of another spec."""
     header = out / HEADER_FILE
+    if not header.exists():
+        return {}
+    try:
+        previous: dict[str, Any] = json.loads(header.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return {}
+    if previous.get("spec_hash") != spec_hash:
+        raise UsageError(
+            f"{out} holds the results of another spec (or an edited one): "
+            "give another -o DIR or delete it"
+        )
+    return previous
+
+
+def _done(out: Path, ids: set[str], *, failed: bool = False) -> dict[str, dict[str, Any]]:
+    """The records already in ``out`` for the cases ``ids`` (the successful ones only,
+    unless ``failed``), by case id."""
     cases = out / CASES_FILE
     if not cases.exists():
         return {}
-    if header.exists():
-        previous = json.loads(header.read_text(encoding="utf-8")).get("spec_hash")
-        if previous != spec_hash:
-            raise UsageError(
-                f"{out} holds the results of another spec (or an edited one): "
-                "give another -o DIR or delete it"
-            )
     done: dict[str, dict[str, Any]] = {}
     for line in cases.read_text(encoding="utf-8").splitlines():
         try:
             rec = json.loads(line)
         except json.JSONDecodeError:
             continue  # a line cut by an interruption: that case runs again
-        if rec.get("status") == "ok" and rec.get("id") in ids:
+        if (failed or rec.get("status") == "ok") and rec.get("id") in ids:
             done[rec["id"]] = rec
     return done
 
@@ -137,15 +147,35 @@ def run_campaign(
     except OSError as exc:
         raise UsageError(f"{out}: cannot create: {exc.strerror}") from None
     spec_hash = _spec_hash(path)
-    done = _done(out, spec_hash, {c.id for c in cases})
+    previous = _previous(out, spec_hash)
+    ids = {c.id for c in cases}
+    if report_only:  # nothing is run or rewritten: the report of what the runs left
+        records = _done(out, ids, failed=True)
+        header = previous or {"spec": str(path), "spec_hash": spec_hash, "name": spec.name}
+        header["spec_cases"] = len(cases)
+        ordered = [records[c.id] for c in cases if c.id in records]
+        metrics = compute_metrics(ordered, spec)
+        files = write_report(out, spec, ordered, metrics, header, plots=plots)
+        return CampaignRun(spec, ordered, metrics, files, 0)
+    done = _done(out, ids)
+    now = provenance()
     header = {
         "spec": str(path),
         "spec_hash": spec_hash,
         "name": spec.name,
         "spec_cases": len(cases),
-    } | provenance()
+    } | now
+    if previous and done:  # resumed: the first run's provenance, and every later one's
+        header = previous | {"spec_cases": len(cases)}
+        if now["build_id"] != previous.get("build_id"):
+            raise UsageError(
+                f"{out} was made with _core build {previous.get('build_id')}, this is "
+                f"{now['build_id']}: give another -o DIR to rerun on this build"
+            )
+        resumed = list(previous.get("resumed", []))
+        header["resumed"] = [*resumed, {"commit": now["commit"], "dirty": now["dirty"]}]
     (out / HEADER_FILE).write_text(json.dumps(header, indent=2) + "\n", encoding="utf-8")
-    pending = [c for c in cases if c.id not in done] if not report_only else []
+    pending = [c for c in cases if c.id not in done]
     random.Random(spec.seed).shuffle(pending)
     records = dict(done)
     # Only the good records are kept (a failed case runs again), then each new one is

@@ -167,7 +167,11 @@ def _markdown(
         "",
         f"Spec `{header.get('spec')}` (sha256 {header.get('spec_hash')}); made with commit "
         f"`{commit}`{dirty}, {header.get('version') and 'pywinch ' + str(header['version'])}, "
-        f"_core build `{header.get('build_id')}`.",
+        f"_core build `{header.get('build_id')}`."
+        + "".join(
+            f" Resumed at commit `{r.get('commit')}`{' (dirty)' if r.get('dirty') else ''}."
+            for r in header.get("resumed", [])
+        ),
         "",
         f"{m['cases']} cases: {m['fault_cases']} with a fault, {m['healthy_cases']} healthy, "
         f"{len(m['failed'])} failed; {m['cost']['simulated_hours']:.2f} h simulated "
