@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -300,6 +301,24 @@ def test_resuming_a_finished_campaign_runs_nothing_and_gives_the_same_records(
     assert "(0 run now)" in capsys.readouterr().out
     again = [json.loads(line) for line in (out / "cases.jsonl").read_text().splitlines()]
     assert sorted(again, key=lambda r: r["id"]) == sorted(records, key=lambda r: r["id"])
+
+
+def test_an_interrupted_campaign_reports_what_it_has_and_says_it_is_partial(
+    local_run: tuple[Path, list[dict[str, Any]]], tmp_path: Path
+) -> None:
+    out, _ = local_run
+    part = tmp_path / "part"
+    shutil.copytree(out, part)
+    lines = (part / "cases.jsonl").read_text().splitlines()
+    (part / "cases.jsonl").write_text("\n".join(lines[:2]) + "\n")
+    header = json.loads((part / "campaign.json").read_text())
+    spec = out.parent / "spec.toml"
+    assert main(["campaign", str(spec), "-o", str(part), "--report-only", "--no-plots"]) == 0
+    assert len((part / "cases.jsonl").read_text().splitlines()) == 2  # nothing run
+    assert json.loads((part / "campaign.json").read_text()) == header  # the run's provenance
+    report = (part / "report.md").read_text()
+    assert "**Partial: 2 of the spec's 3 cases**" in report
+    assert header["commit"] is None or header["commit"] in report
 
 
 def test_a_dask_local_cluster_gives_the_same_records(
