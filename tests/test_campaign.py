@@ -88,6 +88,8 @@ def _without_timing(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
         (("duration = 8.0", "duration = -1.0"), "campaign.duration"),
         (("case_length = 8.0", "case_length = 8.0\nwhatever = 1"), "healthy.whatever"),
         (("seed = 7", "seed = 7.5"), "campaign.seed"),
+        (("hours = 0.00222222222", "hours = 1000.0"), "healthy.hours"),
+        (("case_length = 8.0", "case_length = 0.5"), "healthy.case_length"),
         (('name = "small"', ""), "campaign.name"),
     ],
 )

@@ -41,6 +41,10 @@ __all__ = [
 ]
 
 SHAPES = ("step", "ramp")
+#: The shortest case (the filters' warm-up alone takes a good part of it).
+MIN_CASE_S = 1.0
+#: The most cases a spec may expand to (a typo such as hours = 2400 is refused, not run).
+MAX_CASES = 100_000
 _TOP = {"campaign", "profiles", "conditions", "faults", "matrix", "healthy", "targets"}
 
 
@@ -373,6 +377,13 @@ def _faults(rd: _Reader, data: Mapping[str, Any]) -> tuple[FaultSpec, ...]:
     return tuple(out)
 
 
+def _case_length(rd: _Reader, h: Mapping[str, Any]) -> float:
+    length = rd.number(h, "healthy.case_length", positive=True)
+    if length < MIN_CASE_S:
+        raise rd.fail("healthy.case_length", f"must be >= {MIN_CASE_S:g} s, not {length:g}")
+    return length
+
+
 def _matrix(
     rd: _Reader,
     m: Mapping[str, Any],
@@ -416,6 +427,8 @@ def parse_spec(data: Mapping[str, Any], source: str = "spec") -> CampaignSpec:
     depths = rd.numbers(cond, "conditions.depth_m", [10.0])
     faults = _faults(rd, data)
     duration = rd.number(camp, "campaign.duration", 30.0, positive=True)
+    if duration < MIN_CASE_S:
+        raise rd.fail("campaign.duration", f"must be >= {MIN_CASE_S:g} s, not {duration:g}")
     settle = rd.number(camp, "campaign.settle", 0.0, nonnegative=True)
     raw = data.get("matrix", [])
     blocks = [raw] if isinstance(raw, dict) else raw
@@ -436,17 +449,26 @@ def parse_spec(data: Mapping[str, Any], source: str = "spec") -> CampaignSpec:
         )
         for k, b in enumerate(blocks)
     )
+    n_fault_cases = sum(
+        len(mx.faults) * len(mx.fractions) * len(mx.shapes) * len(mx.profiles) * len(mx.onsets)
+        * mx.seeds * len(payloads) * len(depths)
+        for mx in matrices
+    )  # fmt: skip
+    if n_fault_cases > MAX_CASES:
+        raise rd.fail("matrix", f"makes {n_fault_cases} cases (at most {MAX_CASES})")
     healthy = None
     if "healthy" in data:
         h = rd.table(data, "healthy")
         rd.known(h, "healthy", {"hours", "case_length", "profiles", "payload_kg", "depth_m"})
         healthy = HealthySpec(
             rd.number(h, "healthy.hours", positive=True),
-            rd.number(h, "healthy.case_length", positive=True),
+            _case_length(rd, h),
             rd.strings(h, "healthy.profiles", list(profiles), list(profiles)),
             rd.numbers(h, "healthy.payload_kg", payloads),
             rd.numbers(h, "healthy.depth_m", depths),
         )
+    if healthy is not None and healthy.hours * 3600.0 / healthy.case_length > MAX_CASES:
+        raise rd.fail("healthy.hours", f"makes more than {MAX_CASES} cases of case_length")
     if not faults and healthy is None:
         raise rd.fail("faults", "the spec has neither [[faults]] nor [healthy]: nothing to run")
     targets = rd.table(data, "targets", required=False)
