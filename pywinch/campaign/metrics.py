@@ -204,6 +204,19 @@ def compute_metrics(records: Sequence[Mapping[str, Any]], spec: CampaignSpec) ->
             "isolation": _isolation(cases),
         }
 
+    profiles = sorted({str(r["profile"]) for r in faulty})
+    per_profile = {
+        f: {
+            p: {
+                "cases": sum(1 for r in faulty if r["fault"] == f and r["profile"] == p),
+                "detected": sum(
+                    1 for r in faulty if r["fault"] == f and r["profile"] == p and r["detected"]
+                ),
+            }
+            for p in profiles
+        }
+        for f in faults
+    }
     columns = [*faults, "group", "unexplained", "missed"]
     confusion = {f: dict.fromkeys(columns, 0) for f in faults}
     in_set = {f: dict.fromkeys(faults, 0) for f in faults}
@@ -229,6 +242,7 @@ def compute_metrics(records: Sequence[Mapping[str, Any]], spec: CampaignSpec) ->
         "healthy_cases": len(healthy),
         "faults": faults,
         "detection": detection,
+        "per_profile": {"profiles": profiles, "rows": per_profile},
         "detection_accuracy": classified / len(ok) if ok else None,
         "isolation": _isolation(faulty),
         "confusion": {"columns": columns, "rows": confusion},

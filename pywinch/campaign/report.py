@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -91,24 +92,30 @@ def _delay(records: Sequence[Mapping[str, Any]], faults: Sequence[str], path: Pa
 
 def _vs_magnitude(metrics: Mapping[str, Any], path: Path) -> bool:
     det = metrics["detection"]
-    steps = [(g, a) for g, a in (("tenth", 0.1), ("third", 1 / 3), ("full", 1.0)) if g in det]
-    if not steps:
+    groups = [g for g in ("tenth", "third", "full", "ramp") if g in det]
+    faults = list(metrics["faults"])
+    if not groups or not faults:
         return False
-    fig = Figure(figsize=(7.0, 4.5), layout="constrained")
+    rate = np.full((len(faults), len(groups)), np.nan)
+    for i, f in enumerate(faults):
+        for j, g in enumerate(groups):
+            v = det[g]["per_fault"].get(f)
+            if v:
+                rate[i, j] = v["rate"]
+    fig = Figure(figsize=(4.8, 1.2 + 0.32 * len(faults)), layout="constrained")
     ax = fig.add_subplot()
-    for k, f in enumerate(metrics["faults"]):
-        xs = [a for g, a in steps if f in det[g]["per_fault"]]
-        ys = [det[g]["per_fault"][f]["rate"] for g, _ in steps if f in det[g]["per_fault"]]
-        style = "-" if k < 10 else "--"
-        ax.plot(xs, ys, style, marker="o", ms=4, label=f, color=f"C{k % 10}")
-    ax.set_xscale("log")
-    ax.set_xticks([a for _, a in steps], [f"{a:.3g}" for _, a in steps])
-    ax.set_xlabel("fraction of the full magnitude (steps)")
-    ax.set_ylabel("detection rate")
-    ax.set_ylim(-0.05, 1.05)
-    ax.grid(True, alpha=0.3)
-    ax.legend(ncol=3, fontsize=7, loc="lower right")
-    ax.set_title("detection rate against fault magnitude")
+    cmap = colormaps["RdYlGn"].with_extremes(bad="lightgray")  # gray: no case there
+    ax.imshow(np.ma.masked_invalid(rate), cmap=cmap, vmin=0.0, vmax=1.0, aspect="auto")
+    labels = {"tenth": "1/10 step", "third": "1/3 step", "full": "full step", "ramp": "ramp"}
+    ax.set_xticks(range(len(groups)), [labels[g] for g in groups])
+    ax.set_yticks(range(len(faults)), faults)
+    for i in range(len(faults)):
+        for j in range(len(groups)):
+            v = det[groups[j]]["per_fault"].get(faults[i])
+            text = f"{v['detected']}/{v['cases']}" if v else "-"
+            ax.text(j, i, text, ha="center", va="center", fontsize=7)
+    ax.set_xlabel("magnitude (fraction of the full size) and shape")
+    ax.set_title("detection rate against fault magnitude", fontsize=10)
     _save(fig, path)
     return True
 
@@ -223,6 +230,24 @@ def _markdown(
             f"{_fmt(m['detection_accuracy'])}.",
             "",
         ]
+        groups = list(m["detection"])
+        lines += [
+            "Detected / cases per fault and group, and per profile (all fault cases):",
+            "",
+            "| fault | " + " | ".join(groups) + " | " + " | ".join(m["per_profile"]["profiles"])
+            + " |",
+            "|---" * (1 + len(groups) + len(m["per_profile"]["profiles"])) + "|",
+        ]  # fmt: skip
+        for f in m["faults"]:
+            cells = []
+            for g in groups:
+                v = m["detection"][g]["per_fault"].get(f)
+                cells.append(f"{v['detected']}/{v['cases']}" if v else "-")
+            for p in m["per_profile"]["profiles"]:
+                v = m["per_profile"]["rows"][f][p]
+                cells.append(f"{v['detected']}/{v['cases']}" if v["cases"] else "-")
+            lines.append(f"| {f} | " + " | ".join(cells) + " |")
+        lines.append("")
         full = m["detection"].get("full")
         if full:
             lines += ["Per fault at full magnitude (steps):", "",
