@@ -164,6 +164,7 @@ def run_campaign(
         "spec_hash": spec_hash,
         "name": spec.name,
         "spec_cases": len(cases),
+        "order": "shuffled",
     } | now
     if previous and done:  # resumed: the first run's provenance, and every later one's
         header = previous | {"spec_cases": len(cases)}

@@ -190,8 +190,13 @@ def _markdown(
     if m["cases"] < total:
         lines += [
             f"**Partial: {m['cases']} of the spec's {total} cases** (the campaign was "
-            "interrupted; cases run in a shuffled order, so these are a uniform sample of "
-            "the grid; the same command resumes it).",
+            "interrupted; "
+            + (
+                "cases run in a shuffled order, so these are a uniform sample of the grid"
+                if header.get("order") == "shuffled"
+                else "cases ran in the spec's order, so these are the first of its grid"
+            )
+            + "; the same command resumes it).",
             "",
         ]
     if m["targets"]:
