@@ -27,6 +27,7 @@ from typing import Any
 
 from pywinch.campaign.run import run_case
 from pywinch.campaign.spec import Case
+from pywinch.contract import CmdProfile
 from pywinch.executor import DaskExecutor, Executor, LocalExecutor
 
 
@@ -35,10 +36,8 @@ def _noop(x: int) -> int:
 
 
 def _cases(n: int, seconds: float) -> list[Case]:
-    profiles: list[tuple[str, dict[str, float | str]]] = [
-        ("hold", {"kind": "hold"}),
-        ("lower_hoist", {"kind": "lower_hoist"}),
-    ]
+    kinds = (CmdProfile.hold.name, CmdProfile.lower_hoist.name)
+    profiles: list[tuple[str, dict[str, float | str]]] = [(k, {"kind": k}) for k in kinds]
     return [
         Case(
             id=f"bench-{k}",

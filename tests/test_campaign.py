@@ -199,6 +199,7 @@ def _rec(fault: str | None, answer: list[str] | None, delay: float | None = 0.1,
         "fault": fault,
         "fraction": fraction,
         "shape": "step",
+        "profile": "hold",
         "onset": None if fault is None else 10.0,
         "duration": 3600.0 if fault is None else 30.0,
         "detected": detected,
@@ -243,6 +244,7 @@ def test_metrics_on_hand_checkable_records(tmp_path: Path) -> None:
     assert fa["in_healthy"] == 1 and fa["healthy_hours"] == pytest.approx(2.0)
     assert fa["pre_onset_hours"] == pytest.approx(5 * 10.0 / 3600.0)
     assert [f["id"] for f in m["failed"]] == ["broken"]
+    assert m["per_profile"]["rows"]["f4"]["hold"] == {"cases": 3, "detected": 2}
 
 
 def test_zero_false_alarms_in_24_h_bound_mtbfa_at_8_h() -> None:

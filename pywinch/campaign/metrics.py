@@ -204,13 +204,15 @@ def compute_metrics(records: Sequence[Mapping[str, Any]], spec: CampaignSpec) ->
             "isolation": _isolation(cases),
         }
 
-    profiles = sorted({str(r["profile"]) for r in faulty})
+    profiles = sorted({str(r.get("profile")) for r in faulty})
     per_profile = {
         f: {
             p: {
-                "cases": sum(1 for r in faulty if r["fault"] == f and r["profile"] == p),
+                "cases": sum(1 for r in faulty if r["fault"] == f and str(r.get("profile")) == p),
                 "detected": sum(
-                    1 for r in faulty if r["fault"] == f and r["profile"] == p and r["detected"]
+                    1
+                    for r in faulty
+                    if r["fault"] == f and str(r.get("profile")) == p and r["detected"]
                 ),
             }
             for p in profiles
