@@ -67,8 +67,11 @@ def test_packaged_design_validates() -> None:
 
 def test_fault_signature_matrix_of_the_chosen_set() -> None:
     """The service's library (11 generators) reaches its best isolability with 8 of them,
-    in pick order. r21, r39 have the signatures of r20, r38 (each bearing's x and y
-    equations see the same faults), r8 adds nothing r9 and r7 do not (its f3 is r7's)."""
+    in pick order; r21 and r39 follow, structurally redundant (each bearing's x and y
+    equations see the same faults) but seeing what r20, r38 are blind to in some operating
+    condition (pywinch/structure/conditions.py: f13 through r38's cross stiffness vanishes
+    with a ball at the bottom, i.e. when the winch holds). r8 adds nothing r9 and r7 do
+    not (its f3 is r7's)."""
     design = load_design()
     fsm = {r["name"]: r["faults"] for r in design["residuals"]}
     assert fsm == {
@@ -80,7 +83,10 @@ def test_fault_signature_matrix_of_the_chosen_set() -> None:
         "r12": ["f2", "f3", "f4", "f8", "f10"],
         "r11": ["f2", "f3", "f4", "f9", "f10", "f12"],
         "r9": ["f1", "f4"],
+        "r21": ["f4", "f5", "f6", "f7"],
+        "r39": ["f10", "f13", "f14", "f15"],
     }
+    assert [r["name"] for r in design["residuals"]][-2:] == ["r39", "r21"]
     assert all(r["generator"] == r["name"] for r in design["residuals"])
     # Every fault is detected; each bearing's three faults (defect, unbalance, probe) stay
     # one class: every library residual of a bearing uses both of its fault equations and
@@ -133,21 +139,34 @@ def fsm_record(design: dict[str, Any], name: str) -> dict[str, Any]:
     return record
 
 
-def test_no_smaller_subset_of_the_library_reaches_the_same_isolability() -> None:
+def test_no_smaller_subset_of_the_library_reaches_the_same_isolability_and_visibility() -> None:
+    """Minimal for what it must reach: the library's isolability, and every fault seen in
+    every operating condition where some library residual sees it. Structure alone needs
+    8 residuals (no subset of 7 isolates as well); the conditions need the design's 10."""
+    from pywinch.structure.conditions import blind_conditions, not_visible
+
     design = load_design()
     faults = [f["name"] for f in design["faults"]]
     library = {g["name"]: set(g["faults"]) for g in design["library"] if g["realised"]}
+    blind = {name: blind_conditions(name) for name in library}
 
     def im(sigs: list[set[str]]) -> set[tuple[str, str]]:
         return {
             (a, b) for a in faults for b in faults if not any(a in s and b not in s for s in sigs)
         }
 
+    def dark(names: tuple[str, ...]) -> dict[str, list[str]]:
+        return not_visible(faults, {n: library[n] for n in names}, blind)
+
     best = im(list(library.values()))
-    assert im([set(r["faults"]) for r in design["residuals"]]) == best
-    for k in range(1, len(design["residuals"])):
-        for subset in itertools.combinations(library.values(), k):
-            assert im(list(subset)) != best
+    seen = dark(tuple(library))
+    chosen = tuple(r["name"] for r in design["residuals"])
+    assert im([library[n] for n in chosen]) == best and dark(chosen) == seen
+    for k in range(1, len(chosen)):
+        for subset in itertools.combinations(library, k):
+            same = im([library[n] for n in subset]) == best
+            assert not (same and dark(subset) == seen)
+            assert not same or k >= 8
 
 
 def test_structural_best_and_what_the_library_leaves_unisolated() -> None:

@@ -98,6 +98,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"isolable faults: {' '.join(cov['isolable']) or '-'}")
             for g in cov["groups"]:
                 print(f"fault group (not isolable from each other): {' '.join(g)}")
+            for f, conds in cov["not_visible"].items():
+                print(f"{f}: not visible when {', '.join(conds)} (detected once that changes)")
         return 0
     if args.channel is None:
         raise CliError("-c/--channel is required (e.g. -c vcan0)")

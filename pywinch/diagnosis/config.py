@@ -27,6 +27,7 @@ from pywinch.diagnosis.model import WinchModel, nominal_model
 from pywinch.diagnosis.residuals import GENERATORS
 from pywinch.diagnosis.session import DiagnosisSession
 from pywinch.errors import UsageError
+from pywinch.structure.conditions import not_visible  # pure Python, no toolbox
 from pywinch.textfile import TextFileError, load_toml
 
 __all__ = ["DiagnosisConfig", "SessionFiles", "build_session", "coverage", "load_config"]
@@ -210,8 +211,10 @@ def _check_measurements(
 
 def coverage(files: SessionFiles) -> dict[str, Any]:
     """What the configured measurements allow: the residuals that can be computed and those
-    that cannot, the faults then detectable and isolable, and the groups of detectable
-    faults that cannot be told apart (``pywinch diagnose --coverage``)."""
+    that cannot, the faults then detectable and isolable, the groups of detectable faults
+    that cannot be told apart, and per fault the operating conditions in which none of the
+    computed residuals sees it (``not_visible``: e.g. viscous friction at standstill; it is
+    detected when the condition changes) (``pywinch diagnose --coverage``)."""
     session, design = build_session(files)
     diag = session.diag
     active = diag.residuals
@@ -230,4 +233,7 @@ def coverage(files: SessionFiles) -> dict[str, Any]:
         "not_detectable": [f for f in design.faults if f not in detectable],
         "isolable": isolable,
         "groups": [g for g in groups.values() if len(g) > 1],
+        "not_visible": not_visible(
+            detectable, {r: design.signatures[r] for r in active}, design.blind
+        ),
     }

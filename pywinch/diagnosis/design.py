@@ -47,6 +47,9 @@ class DiagnosisDesign:
     signatures: dict[str, frozenset[str]]
     constraints: dict[str, frozenset[str]]
     source: str = ""
+    # residual → fault → operating conditions in which it does not see the fault
+    # (the design file's "blind", pywinch/structure/conditions.py); empty: none declared
+    blind: dict[str, dict[str, tuple[str, ...]]] = field(default_factory=dict)
 
     def fsm_rows(self) -> list[list[int]]:
         """The fault signature matrix as 0/1 rows (residuals × faults)."""
@@ -62,6 +65,7 @@ def load_design(path: str | Path | None = None) -> DiagnosisDesign:
     names: list[str] = []
     signatures: dict[str, frozenset[str]] = {}
     constraints: dict[str, frozenset[str]] = {}
+    blind: dict[str, dict[str, tuple[str, ...]]] = {}
     for entry in data["residuals"]:
         name = str(entry["generator"])
         if name not in GENERATORS:
@@ -77,13 +81,16 @@ def load_design(path: str | Path | None = None) -> DiagnosisDesign:
         names.append(name)
         signatures[name] = frozenset(str(f) for f in entry["faults"])
         constraints[name] = frozenset(str(c) for c in entry["mso"])
+        blind[name] = {
+            str(f): tuple(str(c) for c in cs) for f, cs in entry.get("blind", {}).items()
+        }
     if not names:
         raise DesignError(f"{p}: the design has no residuals: the service would never decide")
     if len(set(faults)) != len(faults):
         raise DesignError(f"{p}: a fault is listed twice in 'faults'")
     if len(names) > 16:
         raise DesignError(f"{p}: {len(names)} residuals; {Message.GW_ALARM} carries at most 16")
-    return DiagnosisDesign(tuple(names), faults, signatures, constraints, str(p))
+    return DiagnosisDesign(tuple(names), faults, signatures, constraints, str(p), blind)
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,7 @@ __all__ = [
 
 SCHEMA = "pywinch-structure-design"
 SCHEMA_VERSION = 2  # 2: residuals from the service's library, "library", "structural_best"
+# (v2 additions, optional for readers: "conditions", residual "blind", "not_visible")
 
 _RESIDUAL_KEYS = (
     "name",
@@ -84,12 +85,13 @@ def _validate(design: dict[str, Any]) -> None:
             raise DesignError(
                 f"residual {res.get('name')!r} is not a realised generator of the library"
             )
-    _validate_selection(design, faults, sensors, "")
-    _validate_selection(design["structural_best"], faults, sensors, "structural_best: ")
+    conditions = set(design.get("conditions", {}))
+    _validate_selection(design, faults, sensors, "", conditions)
+    _validate_selection(design["structural_best"], faults, sensors, "structural_best: ", conditions)
 
 
 def _validate_selection(
-    block: dict[str, Any], faults: list[str], sensors: set[str], where: str
+    block: dict[str, Any], faults: list[str], sensors: set[str], where: str, conditions: set[str]
 ) -> None:
     residuals = block["residuals"]
     fsm = block["fault_signature_matrix"]
@@ -107,6 +109,9 @@ def _validate_selection(
         unknown = set(res["measurements"]) - sensors
         if unknown or set(res["derivatives"]) != set(res["measurements"]):
             raise DesignError(f"{where}residual {res['name']}: measurements {sorted(unknown)}")
+        for f, cs in res.get("blind", {}).items():  # optional: blind conditions (v2 addition)
+            if f not in res["faults"] or not set(cs) <= conditions:
+                raise DesignError(f"{where}residual {res['name']}: blind {f} {cs} not declared")
     for i in range(len(faults)):
         for j in range(len(faults)):
             sep = any(row[i] and not row[j] for row in fsm)

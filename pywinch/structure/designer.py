@@ -19,6 +19,7 @@ from pywinch.structure.analysis import (
     isolability_from_fsm,
     non_isolable_pairs,
 )
+from pywinch.structure.conditions import CONDITIONS, blind_conditions, not_visible
 from pywinch.structure.design import SCHEMA, SCHEMA_VERSION
 from pywinch.structure.model import FAULTS
 from pywinch.structure.selection import (
@@ -82,6 +83,7 @@ def _residual_record(
             for s in res.steps
         ],
         "adds": gain,
+        "blind": {f: list(cs) for f, cs in blind_conditions(generator).items()},
     }
 
 
@@ -136,8 +138,14 @@ def _selection_block(
         records.append(_residual_record(analysis, res, name, gain, generator))
     fsm = analysis.fsm([r.mso for r in selection.residuals])
     iso = _isolability_block(selection.achieved_im, analysis.faults)
+    dark = not_visible(
+        analysis.faults,
+        {r["name"]: r["faults"] for r in records},
+        {r["name"]: r["blind"] for r in records},
+    )
     return {
         "residuals": records,
+        "not_visible": dark,
         "fault_signature_matrix": [[int(v) for v in row] for row in fsm],
         "isolability_matrix": iso["matrix"],
         "isolability_classes": iso["classes"],
@@ -281,6 +289,7 @@ def build_design(
             c: _isolability_block(analysis.isolability(c), faults) for c in CAUSALITIES
         },
         "causality": "der",
+        "conditions": dict(CONDITIONS),
         "max_derivative": max_derivative,
         "max_constraints": max_constraints,
         "library": _library_block(library, faults),

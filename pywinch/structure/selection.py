@@ -30,6 +30,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, maximum_bipartite_matching
 
 from pywinch.structure.analysis import StructuralAnalysis, isolability_from_fsm
+from pywinch.structure.conditions import CONDITIONS, blind_conditions
 
 __all__ = [
     "THESIS_RESIDUAL_CONSTRAINTS",
@@ -262,17 +263,28 @@ def realise(
     return _Realiser(analysis, max_derivative).realise(mso)
 
 
-def _requirements(target_im: np.ndarray, detectable: list[int]) -> set[tuple[int, int]]:
-    """(i, -1): detect fault i; (i, j): isolate fault i from fault j."""
+def _requirements(
+    target_im: np.ndarray, detectable: list[int], conditions: int = 0
+) -> set[tuple[int, int]]:
+    """(i, -1): detect fault i; (i, j): isolate fault i from fault j; (i, -2 - k): detect
+    fault i in operating condition k (:data:`pywinch.structure.conditions.CONDITIONS`)."""
     reqs = {(i, -1) for i in detectable}
+    reqs |= {(i, -2 - k) for i in detectable for k in range(conditions)}
     n = target_im.shape[0]
     reqs |= {(i, j) for i in range(n) for j in range(n) if i != j and not target_im[i, j]}
     return reqs
 
 
-def _covers(mask: int, req: tuple[int, int]) -> bool:
+def _covers(mask: int, req: tuple[int, int], blind: tuple[int, ...] = ()) -> bool:
+    """Does a residual of fault signature ``mask`` (``blind[k]``: the faults it does not
+    see in condition k) meet ``req``?"""
     i, j = req
-    return bool((mask >> i) & 1) and (j < 0 or not (mask >> j) & 1)
+    if not (mask >> i) & 1:
+        return False
+    if j <= -2:
+        k = -2 - j
+        return k >= len(blind) or not (blind[k] >> i) & 1
+    return j < 0 or not (mask >> j) & 1
 
 
 def select_residuals(
@@ -302,56 +314,107 @@ def select_residuals(
     return _cover(analysis, list(pool.values()))
 
 
-def select_from_library(analysis: StructuralAnalysis, library: dict[str, Residual]) -> Selection:
+def select_from_library(
+    analysis: StructuralAnalysis,
+    library: dict[str, Residual],
+    blind: dict[str, dict[str, tuple[str, ...]]] | None = None,
+) -> Selection:
     """A small subset of the named, realised generators ``library`` reaching the best
     isolability they can, against the isolability of derivative causality (the same
-    greedy cover as :func:`select_residuals`). ``Selection.names`` names the picks;
-    ``uncovered`` lists the requirements of derivative causality no generator of the
-    library meets."""
-    selection = _cover(analysis, list(library.values()))
+    greedy cover as :func:`select_residuals`), and detecting every fault in every
+    operating condition of :data:`~pywinch.structure.conditions.CONDITIONS` in which
+    some generator of the library sees it (``blind``: generator → fault → conditions in
+    which it does not; default the declared
+    :func:`~pywinch.structure.conditions.blind_conditions`). So sensitivity, not only
+    structure, decides: a generator structurally redundant with another stays when it sees
+    a fault where the other is blind. ``Selection.names`` names the picks; ``uncovered``
+    lists the requirements of derivative causality no generator of the library meets."""
+    if blind is None:
+        blind = {name: blind_conditions(name) for name in library}
+    faults = analysis.faults
+    masks = {
+        name: tuple(
+            sum(1 << faults.index(f) for f, cs in blind.get(name, {}).items() if c in cs)
+            for c in CONDITIONS
+        )
+        for name in library
+    }
+    selection = _cover(
+        analysis, list(library.values()), [masks[name] for name in library], len(CONDITIONS)
+    )
     selection.names = [
         next(name for name, r in library.items() if r is res) for res in selection.residuals
     ]
     return selection
 
 
-def _cover(analysis: StructuralAnalysis, pool: list[Residual]) -> Selection:
+def _cover(
+    analysis: StructuralAnalysis,
+    pool: list[Residual],
+    blind: list[tuple[int, ...]] | None = None,
+    conditions: int = 0,
+) -> Selection:
     """Greedy cover of the derivative-causality requirements by ``pool`` (ties: the
-    earlier one), then residuals the others make redundant dropped."""
+    earlier one), then residuals the others make redundant dropped. With ``blind``
+    (per pool residual, per condition the fault mask it does not see there) the
+    requirements include detecting each fault in each of ``conditions`` conditions, where
+    any pool residual can; the ones none can are not requirements (not visible there)."""
     faults = analysis.faults
     target = analysis.isolability("der")
     detectable = [faults.index(f) for f in analysis.detectability("der")[0]]
-    all_reqs = _requirements(target, detectable)
-    unmet = sorted(q for q in all_reqs if not any(_covers(r.signature, q) for r in pool))
-    reachable = all_reqs - set(unmet)
-    open_reqs = set(reachable)
+    blinds = blind if blind is not None else [() for _ in pool]
+    where = {id(r): b for r, b in zip(pool, blinds, strict=True)}
+    all_reqs = _requirements(target, detectable, conditions if blind is not None else 0)
+
+    def covers(r: Residual, q: tuple[int, int]) -> bool:
+        return _covers(r.signature, q, where[id(r)])
+
+    # a condition matters for a fault only where some residual seeing it is blind there
+    all_reqs = {
+        q
+        for q in all_reqs
+        if q[1] > -2 or any((r.signature >> q[0]) & 1 and not covers(r, q) for r in pool)
+    }
+    invisible = {q for q in all_reqs if q[1] <= -2 and not any(covers(r, q) for r in pool)}
+    unmet = sorted(q for q in all_reqs - invisible if not any(covers(r, q) for r in pool))
+    reachable = all_reqs - set(unmet) - invisible
     chosen: list[Residual] = []
-    while open_reqs:
-        best = max(
-            pool,
-            key=lambda r: (
-                sum(_covers(r.signature, q) for q in open_reqs) / len(r.mso),
-                -max(r.derivatives.values(), default=0),
-                -len(r.mso),
-            ),
-        )
-        chosen.append(best)
-        open_reqs = {q for q in open_reqs if not _covers(best.signature, q)}
+    # structure first, then the conditions: the structural picks keep their order (the
+    # alarm bits), the residuals that see where those are blind come after them
+    for phase in ({q for q in reachable if q[1] > -2}, {q for q in reachable if q[1] <= -2}):
+        open_reqs = {q for q in phase if not any(covers(c, q) for c in chosen)}
+        while open_reqs:
+            best = max(
+                pool,
+                key=lambda r: (
+                    sum(covers(r, q) for q in open_reqs) / len(r.mso),
+                    -max(r.derivatives.values(), default=0),
+                    -len(r.mso),
+                ),
+            )
+            chosen.append(best)
+            open_reqs = {q for q in open_reqs if not covers(best, q)}
     for res in sorted(chosen, key=lambda r: -len(r.mso)):  # drop redundant ones
         others = [r for r in chosen if r is not res]
-        if all(any(_covers(o.signature, q) for o in others) for q in reachable):
+        if all(any(covers(o, q) for o in others) for q in reachable):
             chosen = others
+    names = list(CONDITIONS)
     gains: list[dict[str, list[str]]] = []
     covered: set[tuple[int, int]] = set()
     for res in chosen:
-        new = {q for q in reachable if q not in covered and _covers(res.signature, q)}
+        new = {q for q in reachable if q not in covered and covers(res, q)}
         covered |= new
-        gains.append(
-            {
-                "detects": sorted((faults[i] for i, j in new if j < 0), key=faults.index),
-                "isolates": [f"{faults[i]}|{faults[j]}" for i, j in sorted(new) if j >= 0],
-            }
-        )
+        gain = {
+            "detects": sorted((faults[i] for i, j in new if j == -1), key=faults.index),
+            "isolates": [f"{faults[i]}|{faults[j]}" for i, j in sorted(new) if j >= 0],
+        }
+        if blind is not None:
+            gain["detects_when"] = [
+                f"{faults[i]}|{names[-2 - j]}"
+                for i, j in sorted(new, key=lambda q: (q[0], -q[1]))
+                if j <= -2
+            ]
+        gains.append(gain)
     fsm = analysis.fsm([r.mso for r in chosen])
     return Selection(
         residuals=chosen,
