@@ -16,13 +16,14 @@ BUILD_INPUTS := pyproject.toml CMakeLists.txt dbc/winch.dbc tools/gen_codec_tabl
                 $(shell find cpp -type f 2>/dev/null)
 PYTEST_ARGS ?=
 
-.PHONY: help demo test test-host test-vcan lint setup system clean calibration
+.PHONY: help demo test test-host test-vcan lint setup system clean calibration sensitivity
 
 help:
 	@echo "make demo   - set up everything, then run the HIL demo on the embedded virtual bus"
 	@echo "make test   - set up everything, then lint, type-check and run all tests (host + vcan VM)"
 	@echo "make setup  - only the set-up (system packages, SUNDIALS, .venv)"
 	@echo "make calibration - regenerate the shipped CUSUM calibration from healthy simulations"
+	@echo "make sensitivity - regenerate the shipped fault sensitivity table from paired plant runs"
 
 demo: setup
 	$(VENV)/bin/pywinch demo
@@ -32,6 +33,10 @@ test: setup lint test-host test-vcan
 # The shipped diagnosis calibration, from the healthy scenarios of pywinch/scenarios/calibration.
 calibration: setup
 	$(PY) tools/make_calibration.py
+
+# The shipped fault sensitivity table, from paired healthy/faulted plant runs (~10 min).
+sensitivity: setup
+	$(PY) tools/make_sensitivity.py
 
 lint: setup
 	$(PY) -m ruff check pywinch tests tools benchmarks
