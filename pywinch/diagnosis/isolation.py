@@ -23,7 +23,14 @@ from dataclasses import dataclass
 from pywinch.contract import AlarmIsolation
 from pywinch.diagnosis.detection import DetectionEvent
 
-__all__ = ["Isolation", "IsolationEvent", "IsolationStage", "isolate"]
+__all__ = [
+    "Isolation",
+    "IsolationEvent",
+    "IsolationStage",
+    "isolate",
+    "isolate_structural",
+    "structural_candidates",
+]
 
 # The outcome codes and names are the DBC's alarm_isolation table (pywinch.contract).
 NO_FAULT = int(AlarmIsolation.no_fault)
@@ -70,6 +77,21 @@ def isolate(
     # that need more residuals to fire: name them (one: isolated; several: their group).
     best = complete or tuple(candidates)
     return Isolation(ISOLATED if len(best) == 1 else FAULT_GROUP, best, complete)
+
+
+def structural_candidates(
+    fired: AbstractSet[str], signatures: Mapping[str, frozenset[str]], faults: tuple[str, ...]
+) -> tuple[str, ...]:
+    """The structural prefilter: every fault to which each fired residual is sensitive (no
+    exoneration by silence; no preference among them: that is the quantitative ranking's
+    job, :mod:`pywinch.diagnosis.ranking`)."""
+    if not fired:
+        return ()
+    return tuple(f for f in faults if all(f in signatures[r] for r in fired))
+
+
+# The binary rule by name: what ``--coverage`` and the structural prefilter use.
+isolate_structural = isolate
 
 
 @dataclass(frozen=True)
