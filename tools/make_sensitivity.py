@@ -28,7 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
+from pywinch.contract import CmdProfile, FiMode
+
 ROOT = Path(__file__).resolve().parent.parent
+_HOLD = CmdProfile.hold.name
+_CONSTANT_SPEED = CmdProfile.constant_speed.name
+_LOWER_HOIST = CmdProfile.lower_hoist.name
+_SET, _OFFSET, _SCALE = FiMode.set.name, FiMode.offset.name, FiMode.scale.name
 ONSET = 4.0  # s
 DURATION = 12.0  # s
 SKIP = 0.3  # s after the onset before a window is used
@@ -43,15 +49,15 @@ HELD_OUT_SEEDS = (2207,)
 
 # Operating runs: (name, profile, params). Hold and motion, light and heavy, shallow and deep.
 GRID: tuple[tuple[str, dict[str, object], dict[str, float]], ...] = (
-    ("hold_30kg_8m", {"kind": "hold"}, {"m_pl": 30.0, "z_init": 8.0}),
-    ("hold_12kg_30m", {"kind": "hold"}, {"m_pl": 12.0, "z_init": 30.0}),
-    ("cs_down_0.5_10kg", {"kind": "constant_speed", "speed": 0.5}, {"m_pl": 10.0}),
+    ("hold_30kg_8m", {"kind": _HOLD}, {"m_pl": 30.0, "z_init": 8.0}),
+    ("hold_12kg_30m", {"kind": _HOLD}, {"m_pl": 12.0, "z_init": 30.0}),
+    ("cs_down_0.5_10kg", {"kind": _CONSTANT_SPEED, "speed": 0.5}, {"m_pl": 10.0}),
     (
         "cs_up_0.3_40kg_12m",
-        {"kind": "constant_speed", "speed": -0.3},
+        {"kind": _CONSTANT_SPEED, "speed": -0.3},
         {"m_pl": 40.0, "z_init": 12.0},
     ),
-    ("lower_hoist_20kg", {"kind": "lower_hoist"}, {"m_pl": 20.0}),
+    ("lower_hoist_20kg", {"kind": _LOWER_HOIST}, {"m_pl": 20.0}),
 )
 
 
@@ -88,7 +94,7 @@ def _faults() -> dict[str, FaultDef]:
             10.4,
             "Ω",
             1.0,
-            "set",
+            _SET,
             m.R_s,
             1.0,
             {"r8": ("i_alpha",), "r9": ("i_beta",)},
@@ -101,7 +107,7 @@ def _faults() -> dict[str, FaultDef]:
             9.0 * m.b_friction,
             "N·m·s/rad",
             1.0,
-            "scale",
+            _SCALE,
             1.0,
             1.0 / m.b_friction,
             {"r11": ("omega_m",), "r12": ("omega_m",)},
@@ -114,7 +120,7 @@ def _faults() -> dict[str, FaultDef]:
             0.05,
             "mA",
             1000.0,
-            "offset",
+            _OFFSET,
             0.0,
             1.0,
             {"r7": ("one",), "r8": ("one",), "r11": ("dT_dia",), "r12": ("dT_dia",)},
@@ -127,7 +133,7 @@ def _faults() -> dict[str, FaultDef]:
             20 * lsb_r,
             "µrad",
             1e6,
-            "offset",
+            _OFFSET,
             0.0,
             1.0,
             {
@@ -147,7 +153,7 @@ def _faults() -> dict[str, FaultDef]:
             0.5,
             "mm",
             1.0,
-            "set",
+            _SET,
             0.0,
             1.0,
             note="no window-mean model (nonlinear in L_d): not estimated",
@@ -160,7 +166,7 @@ def _faults() -> dict[str, FaultDef]:
             100.0,
             "N",
             1.0,
-            "set",
+            _SET,
             0.0,
             1.0,
             {"r20": ("cos_r",), "r21": ("sin_r",)},
@@ -173,7 +179,7 @@ def _faults() -> dict[str, FaultDef]:
             0.2,
             "µm",
             1.0,
-            "offset",
+            _OFFSET,
             0.0,
             1.0,
             {"r20": ("k1_xx",), "r21": ("k1_yx",)},
@@ -188,7 +194,7 @@ def _faults() -> dict[str, FaultDef]:
             0.5,
             "%",
             100.0,
-            "scale",
+            _SCALE,
             1.0,
             -1.0,
             {"r12": ("mesh_force",), "r30": ("mesh_force",)},
@@ -201,7 +207,7 @@ def _faults() -> dict[str, FaultDef]:
             0.5,
             "N·m·s/rad",
             1.0,
-            "set",
+            _SET,
             m.mu_wh,
             1.0,
             {"r11": ("omega_d",), "r30": ("omega_d",)},
@@ -214,7 +220,7 @@ def _faults() -> dict[str, FaultDef]:
             20 * lsb_d,
             "µrad",
             1e6,
-            "offset",
+            _OFFSET,
             0.0,
             1.0,
             {"r12": ("one",), "r30": ("one",), "r33": ("k_w",)},
@@ -227,7 +233,7 @@ def _faults() -> dict[str, FaultDef]:
             0.1,
             "%",
             100.0,
-            "scale",
+            _SCALE,
             1.0,
             -1.0,
             {"r33": ("wire_force",)},
@@ -240,7 +246,7 @@ def _faults() -> dict[str, FaultDef]:
             20e-6,
             "µm",
             1e6,
-            "offset",
+            _OFFSET,
             0.0,
             1.0,
             {"r33": ("k_w",)},
@@ -253,7 +259,7 @@ def _faults() -> dict[str, FaultDef]:
             0.2,
             "µm",
             1.0,
-            "offset",
+            _OFFSET,
             0.0,
             1.0,
             {"r38": ("k2_xy",), "r39": ("k2_yy",)},
@@ -268,7 +274,7 @@ def _faults() -> dict[str, FaultDef]:
             0.5,
             "mm",
             1.0,
-            "set",
+            _SET,
             0.0,
             1.0,
             note="no window-mean model (nonlinear in L_d): not estimated",
@@ -281,7 +287,7 @@ def _faults() -> dict[str, FaultDef]:
             200.0,
             "N",
             1.0,
-            "set",
+            _SET,
             0.0,
             1.0,
             {"r38": ("cos_d",), "r39": ("sin_d",)},

@@ -40,6 +40,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy import stats
 
+from pywinch.contract import AlarmIsolation
 from pywinch.diagnosis.design import Calibration
 from pywinch.diagnosis.sensitivity import FaultSensitivity, SensitivityTable
 
@@ -56,6 +57,10 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 Series = Sequence[float] | FloatArray
 
+# Outcome names: the DBC's alarm_isolation table.
+ISOLATED = AlarmIsolation.isolated.name
+FAULT_GROUP = AlarmIsolation.fault_group.name
+UNEXPLAINED = AlarmIsolation.unexplained.name
 ALPHA = 1e-3  # level of the absolute χ² test
 RATIO = 1000.0  # likelihood ratio of the relative (AIC) test
 EPS = 0.05  # relative error of a table prediction, fully correlated over the evidence
@@ -124,7 +129,7 @@ class CandidateFit:
 class Ranking:
     """The quantitative isolation: outcome name, survivors by AIC with confidences."""
 
-    outcome: str  # "isolated", "fault_group" or "unexplained"
+    outcome: str  # ISOLATED, FAULT_GROUP or UNEXPLAINED (the DBC's names)
     ranked: tuple[str, ...]  # survivors, best first
     confidence: Mapping[str, float]
     fits: Mapping[str, CandidateFit]
@@ -274,11 +279,11 @@ def rank(
     ranked_pool = [f for f in ok if fits[f].k > 0 or table.faults[f].model != "feature"]
     if not ok:
         closest = sorted(fits, key=lambda f: fits[f].rss / fits[f].dof)[:2]
-        return Ranking("unexplained", (), {}, fits, tuple(closest))
+        return Ranking(UNEXPLAINED, (), {}, fits, tuple(closest))
     best = min((fits[f].aic for f in ranked_pool if math.isfinite(fits[f].aic)), default=0.0)
     aic = {f: (best if not math.isfinite(fits[f].aic) else fits[f].aic) for f in ok}
     keep = sorted((f for f in ok if aic[f] - best <= 2 * math.log(ratio)), key=lambda f: aic[f])
     w = {f: math.exp(-0.5 * (aic[f] - best)) for f in keep}
     total = sum(w.values()) or 1.0
-    outcome = "isolated" if len(keep) == 1 else "fault_group"
+    outcome = ISOLATED if len(keep) == 1 else FAULT_GROUP
     return Ranking(outcome, tuple(keep), {f: w[f] / total for f in keep}, fits)
