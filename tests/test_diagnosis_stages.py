@@ -161,7 +161,7 @@ def test_the_residual_stage_suspends_what_a_lost_stream_feeds_and_restarts_it() 
     bearing = DB.get_message_by_name("Bearing2_Displacement")
     blocks = _residuals(drop_ids(_first(2.0), bearing.frame_id, 0.5, 1.0))
     needing = {r for r in DESIGN.residuals if "x_inn2" in GENERATORS[r].measurements}
-    assert needing == {"r38"}
+    assert needing == {"r38", "r39"}
     suspended = [b for b in blocks if b.suspended]
     assert len(suspended) == 1 and suspended[0].suspended == needing
     assert np.isnan(suspended[0].values["r38"]).all() and suspended[0].bad["r38"].all()
@@ -294,10 +294,10 @@ def test_the_status_snapshot_of_a_session_with_a_silent_node() -> None:
     status = session.status()
     assert status.frames == len(frames) and status.samples == result.samples
     assert status.lost_streams == ("Bearing2_Displacement",)
-    assert status.suspended == {"r38"}
+    assert status.suspended == {"r38", "r39"}
     assert status.residual_state("r38") == "suspended"
     assert status.residual_state("r9") == "running"
-    assert status.residual_state("r21") == "n/a"  # not in the shipped design
+    assert status.residual_state("r8") == "n/a"  # not in the shipped design
     assert status.residuals == DESIGN.residuals and status.unavailable == ()
     assert set(status.cusum) == set(status.thresholds) == set(DESIGN.residuals)
     assert status.thresholds["r9"] == CAL.residuals["r9"].threshold
