@@ -414,7 +414,8 @@ def _outcome(s: MonitorState) -> Text:
 
 
 def render(s: MonitorState) -> RenderableType:
-    """The dashboard for ``s``: 23 lines of at most 80 columns (8 residuals)."""
+    """The dashboard for ``s``: 23 lines of at most 80 columns (up to 10 residuals: each
+    residual beyond 8 takes one of the 3 event lines)."""
     meas = Table.grid(padding=(0, 1))
     meas.add_column(style="cyan", no_wrap=True, width=8)
     meas.add_column(no_wrap=True, width=28)
@@ -464,8 +465,10 @@ def render(s: MonitorState) -> RenderableType:
             n = s.lost.get(name, 0)
             lost.append(f"{short} {n}", style="red" if n else "")
         lost.append("  ")
-    events: list[RenderableType] = [Text(e, no_wrap=True, overflow="ellipsis") for e in s.events]
-    while len(events) < 3:
+    budget = max(1, 3 - max(0, len(s.residuals) - 8))  # event lines that still fit 24 rows
+    shown = s.events[-budget:] if s.events else []
+    events: list[RenderableType] = [Text(e, no_wrap=True, overflow="ellipsis") for e in shown]
+    while len(events) < budget:
         events.append(Text("—" if not s.events and not events else "", style="dim"))
     return Group(
         _header(s),
