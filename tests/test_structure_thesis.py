@@ -15,7 +15,7 @@ from pywinch.structure.analysis import (
     isolability_from_fsm,
     non_isolable_pairs,
 )
-from pywinch.structure.thesis import FIGURE_4_8, THESIS_RESIDUALS
+from pywinch.structure.thesis import FIGURE_4_8, THESIS_RESIDUALS, translate
 from pywinch.structure.thesis_model import (
     FAULT_PLACEMENT,
     THESIS_CONSTRAINTS,
@@ -157,12 +157,36 @@ def test_thesis_residuals_in_the_thesis_model(thesis: StructuralAnalysis) -> Non
 def test_isolability_of_the_thesis_residuals_in_its_model(thesis: StructuralAnalysis) -> None:
     """What the eleven residuals isolate, structurally, in the thesis's own model, against
     what Figure 4.8 claims."""
-    sets = [tuple(thesis.model.index(c) for c in thesis_residual_set(r)) for r in THESIS_RESIDUALS]
-    im = isolability_from_fsm(thesis.fsm(sets))
+    sens = [_sensitivity(thesis, thesis_residual_set(r)) for r in THESIS_RESIDUALS]
+    im = isolability_from_fsm(np.array([[int(f in row) for f in thesis.faults] for row in sens]))
     structural = [c for c in isolability_classes(im, thesis.faults) if len(c) > 1]
     assert structural == [("f5", "f6", "f7"), ("f11", "f12"), ("f13", "f14", "f15")]
+    pairs = set(non_isolable_pairs(im, thesis.faults))
+    assert len(pairs) == 39
+    assert {p for p in pairs if p[1] == "f4"} == {
+        (f, "f4") for f in ("f1", "f2", "f5", "f6", "f7", "f8", "f9")
+    }
+    assert {p for p in pairs if p[1] == "f10"} == {
+        (f, "f10") for f in ("f2", "f8", "f9", "f11", "f12", "f13", "f14", "f15")
+    }
+    assert not {p for p in pairs if p[0] in ("f4", "f10")}
+    assert {p for p in pairs if p[0] in ("f2", "f8", "f9") and p[1] in ("f2", "f8", "f9")} == {
+        ("f2", "f8"),
+        ("f9", "f8"),
+    }
+    # the same sets in pywinch's model: r12 has no redundancy, r11 loses f11 and f12
+    ours = StructuralAnalysis(winch_model())
+    ours_sens = [
+        _sensitivity(ours, tuple(c for c in translate(THESIS_RESIDUALS[r]) if c != "C12"))
+        for r in THESIS_RESIDUALS
+    ]
+    ours_fsm = np.array([[int(f in row) for f in ours.faults] for row in ours_sens])
+    ours_pairs = set(non_isolable_pairs(isolability_from_fsm(ours_fsm), ours.faults))
+    assert len(ours_pairs) == 35 and ours_pairs < pairs
+    assert pairs - ours_pairs == {("f2", "f11"), ("f2", "f12"), ("f8", "f11"), ("f8", "f12")}
     claimed = np.array([[int(f in FIGURE_4_8[r]) for f in thesis.faults] for r in FIGURE_4_8])
     figure = isolability_from_fsm(claimed)
+    assert len(non_isolable_pairs(figure, thesis.faults)) == 38
     assert [c for c in isolability_classes(figure, thesis.faults) if len(c) > 1] == [
         ("f2", "f8", "f9"),
         ("f5", "f6", "f7"),
