@@ -1,5 +1,11 @@
 """The thesis's own structural analysis, as data, and how our declaration departs from it.
 
+Two models: the thesis's own (rebuilt in :mod:`pywinch.structure.thesis_model`, section 4.3
+as printed) and pywinch's resolved model (:mod:`pywinch.structure.model`). The residual
+sets and Figure 4.8 here are the thesis's, in its own constraint names; :func:`translate`
+carries a set into pywinch's resolved model, so what is computed on a translated set is a
+statement about pywinch's model, not about the thesis's.
+
 - :data:`RESOLUTIONS`: every inconsistency of thesis chapter 3/4 the declaration resolves.
 - :data:`THESIS_RESIDUALS`: the constraint sets of its eleven residuals, read from its
   parity relations (the backtracking expressions in section 4.3; its dependency matrix is
@@ -31,8 +37,16 @@ RESOLUTIONS: tuple[Resolution, ...] = (
     Resolution(
         "Cage angles of the two bearings",
         "C18 and C36 both define theta_cage (and eq. 4.2 lists theta_dcage, never used)",
-        "theta_cage1 (bearing 1, from theta_r) and theta_cage2 (bearing 2, from theta_d); "
+        "theta_cage1 (bearing 1) and theta_cage2 (bearing 2); "
         "likewise F_u/F_u2, F_ex/F_ex2, C_eq/C_eq2, m_s/m_s2, D/D2 per bearing",
+    ),
+    Resolution(
+        "Cage angle source and ratio (C18, C36 vs eq. 3.15)",
+        "C18 theta_cage = D_inn/D_c theta_r/2 and C36 from theta_d; eq. 3.15 gives the cage "
+        "speed from the inner race, omega_inn r_inn/(2 (r_inn + r_b))",
+        "eq. 3.15 as the plant: theta_cage1 = k_cage theta_inn, theta_cage2 = k_cage "
+        "theta_inn2. The ratio is numeric; the angle is structural (other incidence, 95,466 "
+        "MSO sets instead of 118,996 with theta_r/theta_d; the same isolability)",
     ),
     Resolution(
         "alpha_d vs theta_d''",
