@@ -196,7 +196,7 @@ def test_isolability_of_the_thesis_residuals_in_its_model(thesis: StructuralAnal
 
 @pytest.mark.slow
 def test_thesis_model_mso_count(thesis: StructuralAnalysis) -> None:
-    assert len(thesis.msos) == 373355  # about 6 min: the toolbox's MSO enumeration
+    assert len(thesis.msos) == 373355  # 4-6 min: the toolbox's MSO enumeration
 
 
 # ------------------------------------------------------------------ C18/C36 alone
