@@ -16,7 +16,7 @@ BUILD_INPUTS := pyproject.toml CMakeLists.txt dbc/winch.dbc tools/gen_codec_tabl
                 $(shell find cpp -type f 2>/dev/null)
 PYTEST_ARGS ?=
 
-.PHONY: help demo test test-host test-vcan lint setup system clean calibration sensitivity
+.PHONY: help demo test test-host test-vcan lint setup system clean calibration sensitivity feature-calibration
 
 help:
 	@echo "make demo   - set up everything, then run the HIL demo on the embedded virtual bus"
@@ -24,6 +24,7 @@ help:
 	@echo "make setup  - only the set-up (system packages, SUNDIALS, .venv)"
 	@echo "make calibration - regenerate the shipped CUSUM calibration from healthy simulations"
 	@echo "make sensitivity - regenerate the shipped fault sensitivity table from paired plant runs"
+	@echo "make feature-calibration - regenerate the shipped bearing-feature calibration"
 
 demo: setup
 	$(VENV)/bin/pywinch demo
@@ -37,6 +38,9 @@ calibration: setup
 # The shipped fault sensitivity table, from paired healthy/faulted plant runs (~10 min).
 sensitivity: setup
 	$(PY) tools/make_sensitivity.py
+# The shipped bearing-feature calibration (healthy floors, per-hypothesis ratio bounds).
+feature-calibration: setup
+	$(PY) tools/make_feature_calibration.py
 
 lint: setup
 	$(PY) -m ruff check pywinch tests tools benchmarks

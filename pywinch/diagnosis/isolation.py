@@ -10,6 +10,12 @@ further residuals to fire explains the fired set less well. The outcome is ``iso
 fired), or ``unexplained`` (no single fault explains the fired set: several faults at
 once, or something outside the fault model).
 
+The bearing features (features.py) then speak where the structure cannot: a candidate
+defect, unbalance or probe bias of a bearing that the features *reject* (its time
+signature contradicts the residual pair's) is removed from the set (``refine``); the
+structural candidates stay the base, so a rejection that later windows no longer support
+gives the fault back. Features never add a candidate.
+
 ``IsolationStage`` is the pipeline's isolation stage: detection events (detection.py) in,
 isolation events out.
 """
@@ -94,14 +100,27 @@ def structural_candidates(
 isolate_structural = isolate
 
 
+def without(base: Isolation, rejected: AbstractSet[str]) -> Isolation:
+    """``base`` with the ``rejected`` candidates removed (none left: unexplained)."""
+    if base.outcome not in (ISOLATED, FAULT_GROUP) or not rejected & set(base.candidates):
+        return base
+    kept = tuple(f for f in base.candidates if f not in rejected)
+    complete = tuple(f for f in base.complete if f not in rejected)
+    if not kept:
+        return Isolation(UNEXPLAINED, (), ())
+    return Isolation(ISOLATED if len(kept) == 1 else FAULT_GROUP, kept, complete)
+
+
 @dataclass(frozen=True)
 class IsolationEvent:
-    """The isolation changed: after a detection (``detection``), at its time."""
+    """The isolation changed: after a detection (``detection``), at its time, or when the
+    bearing features rejected candidates (``rejected``: fault → the reason)."""
 
     time: float
     isolation: Isolation
     fired: frozenset[str]  # the residuals fired since the last acknowledge
     detection: DetectionEvent | None = None
+    rejected: Mapping[str, str] | None = None
 
 
 class IsolationStage:
@@ -116,15 +135,37 @@ class IsolationStage:
         self.signatures = dict(signatures)
         self.faults = faults
         self.current = Isolation(NO_FAULT, (), ())
+        self.base = self.current  # the structural isolation, before the features
+        self.fired: frozenset[str] = frozenset()
+        self.first_detection: float | None = None  # since the last acknowledge
+        self.rejected: dict[str, str] = {}
 
     def update(self, detections: Iterable[DetectionEvent]) -> list[IsolationEvent]:
         """One isolation event per detection, in order."""
         out: list[IsolationEvent] = []
         for det in detections:
-            self.current = isolate(det.fired, self.signatures, self.faults)
+            if self.first_detection is None:
+                self.first_detection = det.time
+            self.base = isolate(det.fired, self.signatures, self.faults)
+            self.fired = det.fired
+            self.current = without(self.base, set(self.rejected))
             out.append(IsolationEvent(det.time, self.current, det.fired, det))
         return out
+
+    def refine(self, time: float, rejected: Mapping[str, str]) -> list[IsolationEvent]:
+        """The bearing features' rejections now (fault → reason): an event if the
+        isolation changes."""
+        self.rejected = dict(rejected)
+        refined = without(self.base, set(rejected))
+        if refined == self.current:
+            return []
+        self.current = refined
+        return [IsolationEvent(time, refined, self.fired, None, dict(rejected))]
 
     def acknowledge(self) -> None:
         """The fired set is cleared (GW_Ack): no fault until the next detection."""
         self.current = Isolation(NO_FAULT, (), ())
+        self.base = self.current
+        self.fired = frozenset()
+        self.first_detection = None
+        self.rejected = {}

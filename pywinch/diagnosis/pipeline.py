@@ -53,6 +53,7 @@ from pywinch.diagnosis.cusum import Cusum
 from pywinch.diagnosis.decoder import MeasurementDecoder, decode_numbers
 from pywinch.diagnosis.design import Calibration, DiagnosisDesign
 from pywinch.diagnosis.detection import DetectionEvent, DetectionStage, WindowResult
+from pywinch.diagnosis.features import BearingFeatureStage, FeatureCalibration
 from pywinch.diagnosis.isolation import NO_FAULT, Isolation, IsolationEvent, IsolationStage
 from pywinch.diagnosis.model import WinchModel
 from pywinch.diagnosis.residuals import GENERATORS, ResidualStage
@@ -69,6 +70,9 @@ __all__ = [
 FloatArray = npt.NDArray[np.float64]
 
 _NO_FAULT = Isolation(NO_FAULT, (), ())
+# Feature windows that start this long before the first detection speak for the fault (the
+# change precedes its detection by at least one decision window).
+FEATURE_LEAD = 0.2
 
 
 @dataclass(frozen=True)
@@ -123,6 +127,7 @@ class Diagnoser:
         perturb: dict[str, float] | None = None,
         capture: bool = False,
         time_scale: float = 1.0,
+        feature_calibration: FeatureCalibration | None = None,
     ) -> None:
         self.db = db
         self.design = design
@@ -145,6 +150,15 @@ class Diagnoser:
         settling = {r: self.residual_stage.settling_time(r) for r in self.residuals}
         self.detector = DetectionStage(calibration, self.residuals, settling, self.assembler.dt)
         self.isolator = IsolationStage(design.signatures, design.faults)
+        # bearing features (defect / unbalance / probe bias) on the bearings' residual pairs
+        self.features = BearingFeatureStage(
+            self.residuals,
+            model.N_b,
+            model.k_cage,
+            self.assembler.dt,
+            settling,
+            feature_calibration,
+        )
         # the status snapshot's constant parts, shared by every snapshot (read-only)
         self._residuals = tuple(self.residuals)
         self._unavailable = tuple(r for r in design.residuals if r not in self.residuals)
@@ -266,15 +280,53 @@ class Diagnoser:
             self.captured.append(meas)
         quality = self.stream_status.update(part)
         residuals = self.residual_stage.run(part, meas, quality)
+        closed = (
+            self.features.push(
+                residuals.time, residuals.values, residuals.bad, residuals.restarted, meas
+            )
+            if self.features.bearings
+            else []
+        )
         windows, detections = self.detector.push(residuals)
         if detections:
             self.detections += detections
+        if closed:
+            self._isolate_in_time_order(detections, [w.time for w in closed])
+        elif detections:
             self.isolations += self.isolator.update(detections)
         if windows:
             if self.record:
                 self.windows.extend(windows)
             self.last_window = windows[-1]
         return windows
+
+    def _isolate_in_time_order(
+        self, detections: list[DetectionEvent], window_times: list[float]
+    ) -> None:
+        """Detections and closed feature windows of one run of samples, in the order of
+        their times (so that the isolation does not depend on how the samples were split
+        into blocks: live and offline give the same events)."""
+        events = sorted(
+            [(d.time, 0, k) for k, d in enumerate(detections)]
+            + [(t, 1, k) for k, t in enumerate(window_times)]
+        )
+        for time, kind, k in events:
+            if kind == 0:
+                self.isolations += self.isolator.update([detections[k]])
+            self._refine_with_features(time)
+
+    def _refine_with_features(self, time: float) -> None:
+        """Remove the bearing candidates the feature windows closed by ``time`` reject."""
+        iso = self.isolator
+        if iso.first_detection is None:
+            return
+        bearing = [f for f in iso.base.candidates if f in self.features.faults()]
+        if not bearing:
+            return
+        since = iso.first_detection - FEATURE_LEAD
+        verdicts = self.features.verdicts(bearing, since, until=time)
+        rejected = {v.fault: v.reason for v in verdicts if v.rejected}
+        self.isolations += iso.refine(time, rejected)
 
     # ---- outputs and state ---------------------------------------------------------------
     def take_events(self) -> tuple[list[IsolationEvent], list[SensorEvent]]:

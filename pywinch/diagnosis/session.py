@@ -19,6 +19,7 @@ from cantools.database.can import Database
 from pywinch.contract import Message
 from pywinch.diagnosis.alarms import AlarmEvent, AlarmManager, OutFrame
 from pywinch.diagnosis.design import Calibration, DiagnosisDesign
+from pywinch.diagnosis.features import FeatureCalibration, load_feature_calibration
 from pywinch.diagnosis.mapping import BusAdapter
 from pywinch.diagnosis.model import WinchModel
 from pywinch.diagnosis.pipeline import Diagnoser, DiagnosisStatus, WindowResult
@@ -43,7 +44,9 @@ class DiagnosisSession:
         available: set[str] | None = None,
         record: bool = False,
         time_scale: float = 1.0,
+        feature_calibration: FeatureCalibration | None = None,
     ) -> None:
+        """``feature_calibration``: the bearing features' (default: the shipped one)."""
         self.db = db
         self.time_scale = time_scale
         self.design = design
@@ -55,6 +58,11 @@ class DiagnosisSession:
             available=available,
             record=record,
             time_scale=time_scale,
+            feature_calibration=(
+                feature_calibration
+                if feature_calibration is not None
+                else load_feature_calibration()
+            ),
         )
         self.alarms = AlarmManager(
             db, design, self.diag.residuals, self.diag.status, time_scale=time_scale
