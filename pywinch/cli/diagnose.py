@@ -100,6 +100,11 @@ def run(args: argparse.Namespace) -> int:
                 print(f"fault group (not isolable from each other): {' '.join(g)}")
             for f, conds in cov["not_visible"].items():
                 print(f"{f}: not visible when {', '.join(conds)} (detected once that changes)")
+            for split in cov["feature_split"]:
+                print(
+                    f"{split['bearing']} features tell {' '.join(split['faults'])} apart "
+                    f"when {split['when']}"
+                )
         return 0
     if args.channel is None:
         raise CliError("-c/--channel is required (e.g. -c vcan0)")

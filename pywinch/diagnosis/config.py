@@ -225,6 +225,15 @@ def coverage(files: SessionFiles) -> dict[str, Any]:
     groups: dict[frozenset[str], list[str]] = {}
     for f in detectable:
         groups.setdefault(sig[f], []).append(f)
+    # groups the bearing features split (features.py), and the condition for it
+    feature_split = [
+        {
+            "bearing": b.name,
+            "faults": sorted(b.faults.values(), key=lambda f: int(f[1:])),
+            "when": "the shaft turns steadily one way for at least 4 ball passes and 1 revolution",
+        }
+        for b in diag.features.bearings
+    ]
     return {
         "measurements": sorted(diag.available),
         "residuals": active,
@@ -236,4 +245,5 @@ def coverage(files: SessionFiles) -> dict[str, Any]:
         "not_visible": not_visible(
             detectable, {r: design.signatures[r] for r in active}, design.blind
         ),
+        "feature_split": feature_split,
     }
