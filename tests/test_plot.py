@@ -30,7 +30,9 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return {
         "rs_increase": _simulate(d / "rs.log", "rs_increase", 18.0),  # f1 at 15 s
         "healthy": _simulate(d / "healthy.log", "healthy", 8.0),
-        "bearing_defect": _simulate(d / "bearing.log", "bearing_defect", 12.0),  # f5 at 9 s
+        # f5 at 9 s; 0.4 s later the bearing group is detected and not yet split by the
+        # bearing features (they isolate f5 about 1.3 s after the onset)
+        "bearing_defect": _simulate(d / "bearing.log", "bearing_defect", 9.4),
     }
 
 
@@ -156,7 +158,9 @@ def test_a_fault_group_lights_its_candidates_orange(logs: dict[str, Path]) -> No
     # the bearing-1 faults r20 sees (the pipeline decides which of f4..f7 remain candidates)
     assert orange == set(data.lamps.candidates) and "f5" in orange and len(orange) > 1
     assert orange <= {"f4", "f5", "f6", "f7"}
-    assert lamps["r20"].get_facecolor()[:3] == _rgb(COLORS["lit"])
+    # bearing 1's residual pair: what has fired is lit (r21 fires first on this defect)
+    lit = {r for r in ("r20", "r21") if lamps[r].get_facecolor()[:3] == _rgb(COLORS["lit"])}
+    assert lit and lit <= set(data.lamps.residuals)
     assert any("FAULT GROUP" in t for t in _texts(_axes(fig, "lamps")))
 
 

@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pywinch.contract import CmdProfile
+
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ROOT / "pywinch" / "scenarios" / "calibration"
 OWN_ABOVE_FLOOR = 20.0  # a faulted window counts when its own feature is this far above
@@ -42,10 +44,10 @@ FULL = {
 }
 SIZES = (1.0, 0.5, 1.0 / 3.0)
 OPERATING = (  # (profile, payload [kg], initial depth [m])
-    ({"kind": "constant_speed", "speed": 0.3}, 15.0, 5.0),
-    ({"kind": "constant_speed", "speed": 0.7}, 35.0, 4.0),
-    ({"kind": "constant_speed", "speed": -0.5}, 25.0, 20.0),
-    ({"kind": "lower_hoist"}, 20.0, 5.0),
+    ({"kind": CmdProfile.constant_speed.name, "speed": 0.3}, 15.0, 5.0),
+    ({"kind": CmdProfile.constant_speed.name, "speed": 0.7}, 35.0, 4.0),
+    ({"kind": CmdProfile.constant_speed.name, "speed": -0.5}, 25.0, 20.0),
+    ({"kind": CmdProfile.lower_hoist.name}, 20.0, 5.0),
 )
 
 

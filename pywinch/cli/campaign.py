@@ -15,7 +15,7 @@ import time
 from typing import Any
 
 from pywinch.campaign.driver import CampaignRun, list_cases, run_campaign
-from pywinch.cli._common import print_json_record
+from pywinch.cli._common import number, print_json_record
 
 __all__ = ["add_parser", "run"]
 
@@ -35,7 +35,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "(default: %(default)s)",
     )  # fmt: skip
     parser.add_argument(
-        "--jobs", type=int, default=None, metavar="N",
+        "--jobs", type=number("--jobs", at_least=1, integer=True), default=None, metavar="N",
         help="worker processes of the local pool (default: one per core)",
     )  # fmt: skip
     parser.add_argument(
