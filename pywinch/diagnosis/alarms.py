@@ -342,7 +342,7 @@ class AlarmManager:
         """GW_Status, the heartbeat (``status``: the snapshot, default taken now)."""
         st = status if status is not None else self.status()
         lost = st.lost_streams
-        state = GwState.degraded if lost else GwState.running
+        state = GwState.degraded if lost or st.degraded else GwState.running
         values: dict[str, int] = {
             Signal.gw_counter: self._status_counter,
             Signal.gw_state: state,

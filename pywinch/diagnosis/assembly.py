@@ -182,16 +182,33 @@ class SampleAssembler:
         at a fifth of real time: 0.2); the timeouts stretch by its inverse."""
         if not time_scale > 0:
             raise ValueError("time_scale must be > 0")
+        self.db = db
         self.dt = cycle_time_s(db.get_message_by_name(DRIVE_GROUP[0])) or 0.001
         self.stats = AssemblerStats(
             lost_by_message=dict.fromkeys((*DRIVE_GROUP, *SAME_RATE, *SLOW), 0)
         )
+        self._time_scale = time_scale
+        self._build_streams()
+        self._ready: deque[_Ready] = deque()  # completed drive samples not yet emitted
+        self._completed = 0  # drive samples completed so far (the next sample's index)
+        self._now = 0.0
+        self._t0: float | None = None
+        self._segment_t0: float | None = None  # the first frame of the current segment
+        self._out_time: list[float] = []
+        self._out_payload: dict[str, list[int]] = {n: [] for n in (*DRIVE_GROUP, *SAME_RATE)}
+        self._out_slow: dict[str, list[float]] = {}
+        self._out_quality: dict[str, list[int]] = {n: [] for n in self.streams}
+        self._link_outputs()
+
+    def _build_streams(self) -> None:
+        """The stream objects, fresh (at the start and at every segment boundary)."""
+        time_scale = self._time_scale
         self.streams: dict[str, _Stream] = {}
         self.by_id: dict[int, _Stream] = {}
         kinds: dict[str, type[_Stream]] = dict.fromkeys(DRIVE_GROUP, _DriveMember)
         kinds |= dict.fromkeys(SAME_RATE, _QueuedStream) | dict.fromkeys(SLOW, _DepthStream)
         for name, kind in kinds.items():
-            msg = db.get_message_by_name(name)
+            msg = self.db.get_message_by_name(name)
             start, bits = _counter_layout(msg)
             cycle = cycle_time_s(msg)
             if cycle is None:
@@ -215,14 +232,8 @@ class SampleAssembler:
         depth = self.streams[SLOW[0]]
         assert isinstance(depth, _DepthStream)
         self._depth = depth
-        self._ready: deque[_Ready] = deque()  # completed drive samples not yet emitted
-        self._completed = 0  # drive samples completed so far (the next sample's index)
-        self._now = 0.0
-        self._t0: float | None = None
-        self._out_time: list[float] = []
-        self._out_payload: dict[str, list[int]] = {n: [] for n in (*DRIVE_GROUP, *SAME_RATE)}
-        self._out_slow: dict[str, list[float]] = {}
-        self._out_quality: dict[str, list[int]] = {n: [] for n in self.streams}
+
+    def _link_outputs(self) -> None:
         # per same-rate stream: (stream, its output payloads, its output qualities)
         self._same_out = [
             (s, self._out_payload[s.name], self._out_quality[s.name]) for s in self._queued
@@ -239,6 +250,9 @@ class SampleAssembler:
         self.stats.frames += 1
         if self._t0 is None:
             self._t0 = timestamp
+        if self._segment_t0 is None:
+            self._segment_t0 = timestamp
+            self._now = timestamp
         self._now = max(self._now, timestamp)
         stream = self.by_id.get(frame_id)
         if stream is None:
@@ -252,7 +266,7 @@ class SampleAssembler:
         if isinstance(stream, _DriveMember):
             drive = self._drive
             done = drive.arrive(
-                stream, counter, payload, timestamp, self._completed, self._now, self._t0
+                stream, counter, payload, timestamp, self._completed, self._now, self._segment_t0
             )
             if done:
                 self._completed = drive.complete(counter, self._completed, self._now, self._ready)
@@ -260,7 +274,7 @@ class SampleAssembler:
             stream.last_payload = payload
             stream.last_time = timestamp
         elif isinstance(stream, _QueuedStream | _DepthStream):
-            stream.arrive(counter, payload, timestamp, self._completed, self._now, self._t0)
+            stream.arrive(counter, payload, timestamp, self._completed, self._now, self._segment_t0)
         if self._ready:
             self._emit_ready(False)
 
@@ -354,4 +368,30 @@ class SampleAssembler:
 
     def lost_streams(self) -> list[str]:
         """Sensor messages silent past their timeout now."""
-        return [n for n, s in self.streams.items() if s.silent(self._now, self._t0)]
+        t0 = self._segment_t0
+        return [n for n, s in self.streams.items() if s.silent(self._now, t0)]
+
+    # ---- discontinuities (the integrity stage's verdicts) ----------------------------------
+    def new_segment(self) -> None:
+        """A discontinuity of the whole bus (integrity.py): the samples waiting are emitted
+        as they are (as at the end of a log), and every stream counts afresh from the next
+        frame, as at the start; the sample indices go on. Nothing of the gap is emitted."""
+        self._emit_ready(True)
+        self._build_streams()
+        for s in self.streams.values():
+            s.heard_index = self._completed - 1
+        self._depth.origin = self._completed
+        self._link_outputs()
+        self._segment_t0 = None
+
+    def restart_stream(self, frame_id: int) -> None:
+        """A counter jump the time does not explain (integrity.py): the stream counts
+        afresh, as back after an outage, and rejoins at its own tick."""
+        stream = self.by_id.get(frame_id)
+        if isinstance(stream, _QueuedStream):
+            stream.next_counter = None
+            stream.resync(self._completed)
+        elif isinstance(stream, _DepthStream):
+            stream.next_counter = None
+        elif isinstance(stream, _DriveMember):
+            self._drive.restart(self._completed)

@@ -13,6 +13,8 @@ paths give the same samples and therefore the same alarms (tested).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import numpy.typing as npt
 from cantools.database.can import Database
@@ -41,9 +43,18 @@ def _contiguous(counters: npt.NDArray[np.int64], bits: int) -> bool:
     return bool((step == 1).all())
 
 
-def assemble_clean(db: Database, fa: FrameArrays, ignore_ids: set[int]) -> Block | None:
-    """All samples of a clean log as one block, or None (use the frame-by-frame path)."""
-    if len(fa.time) == 0 or np.any(np.diff(fa.time) < 0):
+def assemble_clean(
+    db: Database, fa: FrameArrays, ignore_ids: set[int], max_gap: float = math.inf
+) -> Block | None:
+    """All samples of a clean log as one block, or None (use the frame-by-frame path).
+
+    ``max_gap``: the longest silence of the bus [s of timestamps] the integrity stage lets
+    pass without a word (integrity.py): a log with a longer one, or with a timestamp that
+    is not finite or goes back, takes the frame path, which reports it."""
+    if len(fa.time) == 0 or not np.all(np.isfinite(fa.time)):
+        return None
+    steps = np.diff(fa.time)
+    if np.any(steps < 0) or (len(steps) and float(steps.max()) > max_gap):
         return None
     streams = {}
     for name in (*DRIVE_GROUP, *SAME_RATE, *SLOW):

@@ -42,6 +42,7 @@ from pywinch.diagnosis.assembly import (
     DRIVE_GROUP,
     LOST,
     SAME_RATE,
+    SLOW,
     Block,
     SampleAssembler,
     SensorEvent,
@@ -54,6 +55,12 @@ from pywinch.diagnosis.decoder import MeasurementDecoder, decode_numbers
 from pywinch.diagnosis.design import Calibration, DiagnosisDesign
 from pywinch.diagnosis.detection import DetectionEvent, DetectionStage, WindowResult
 from pywinch.diagnosis.features import BearingFeatureStage, FeatureCalibration
+from pywinch.diagnosis.integrity import (
+    RESTART,
+    SEGMENT,
+    IntegrityEvent,
+    StreamIntegrity,
+)
 from pywinch.diagnosis.isolation import NO_FAULT, Isolation, IsolationEvent, IsolationStage
 from pywinch.diagnosis.model import WinchModel
 from pywinch.diagnosis.residuals import GENERATORS, ResidualStage
@@ -73,6 +80,9 @@ _NO_FAULT = Isolation(NO_FAULT, (), ())
 # Feature windows that start this long before the first detection speak for the fault (the
 # change precedes its detection by at least one decision window).
 FEATURE_LEAD = 0.2
+
+#: Seconds GW_Status stays ``degraded`` after a bus-level condition (integrity.py).
+DEGRADED_HOLD = 1.0
 
 
 @dataclass(frozen=True)
@@ -98,6 +108,13 @@ class DiagnosisStatus:
     thresholds: Mapping[str, float] = field(default_factory=dict)
     isolation: Isolation = field(default=_NO_FAULT)  # of the fired residuals
     detections: int = 0  # detection events since the start
+    # the integrity stage (integrity.py): conditions found by kind, frames it dropped (bad
+    # timestamps, copies), the continuous segments so far, and whether the diagnosis is
+    # recovering from a bus-level condition now (GW_Status.gw_state = degraded)
+    integrity: Mapping[str, int] = field(default_factory=dict)
+    frames_dropped: int = 0
+    segments: int = 1
+    degraded: bool = False
 
     def residual_state(self, residual: str) -> str:
         """``n/a`` (not computed), ``suspended``, ``warm-up`` or ``running``."""
@@ -136,6 +153,7 @@ class Diagnoser:
         if missing:
             raise ValueError(f"calibration has no entry for residual(s) {', '.join(missing)}")
         self.assembler = SampleAssembler(db, time_scale=time_scale)
+        self.integrity = StreamIntegrity(db, time_scale, (*DRIVE_GROUP, *SAME_RATE, *SLOW))
         self.measurement_stream = measurement_streams(db)  # measurement -> message
         self.available = available if available is not None else set(self.measurement_stream)
         self.residuals = [
@@ -174,6 +192,7 @@ class Diagnoser:
         self.isolations: list[IsolationEvent] = []
         self.injections: list[tuple[float, dict[str, float | str]]] = []
         self._taken = (0, 0)  # isolation and sensor events handed out by take_events
+        self._integrity_taken = 0
         status = (
             db.get_message_by_name(Message.DRIVE_STATUS) if _has(db, Message.DRIVE_STATUS) else None
         )
@@ -187,7 +206,24 @@ class Diagnoser:
 
     # ---- input -------------------------------------------------------------------------
     def push(self, timestamp: float, frame_id: int, data: bytes | bytearray) -> None:
-        """One received frame (call ``process`` to run the completed samples)."""
+        """One received frame (call ``process`` to run the completed samples). It passes the
+        integrity stage first, which may hold it, drop it, or start a new segment."""
+        for t, fid, d, action in self.integrity.push(timestamp, frame_id, bytes(data)):
+            if action == SEGMENT:
+                self._new_segment()
+            elif action == RESTART:
+                self.assembler.restart_stream(fid)
+            self._push(t, fid, d)
+
+    def _new_segment(self) -> None:
+        """A segment boundary: the samples so far run with the filters as they are, then
+        every residual's filters and CUSUM restart with their warm-up."""
+        self.process()
+        self.assembler.new_segment()
+        self.process()
+        self.residual_stage.restart_all()
+
+    def _push(self, timestamp: float, frame_id: int, data: bytes) -> None:
         self.assembler.push(timestamp, frame_id, data)
         if self._status_msg is not None and frame_id == self._status_msg.frame_id:
             self._drive_status(data)
@@ -231,6 +267,8 @@ class Diagnoser:
     # ---- processing ----------------------------------------------------------------------
     def process(self, flush: bool = False) -> list[WindowResult]:
         """Run every completed sample through the pipeline; returns finished windows."""
+        if flush:
+            self.integrity.flush()
         block = self.assembler.pop(flush=flush)
         if block is None:
             return []
@@ -329,6 +367,12 @@ class Diagnoser:
         self.isolations += iso.refine(time, rejected)
 
     # ---- outputs and state ---------------------------------------------------------------
+    def take_integrity_events(self) -> list[IntegrityEvent]:
+        """The integrity stage's events since the last call (for the timeline)."""
+        events = self.integrity.events
+        seen, self._integrity_taken = self._integrity_taken, len(events)
+        return events[seen:]
+
     def take_events(self) -> tuple[list[IsolationEvent], list[SensorEvent]]:
         """The isolation and sensor events since the last call (for the alarm stage)."""
         seen_iso, seen_sensor = self._taken
@@ -380,7 +424,22 @@ class Diagnoser:
             thresholds=self._thresholds,
             isolation=self.isolator.current,
             detections=len(self.detections),
+            integrity=dict(self.integrity.stats.events),
+            frames_dropped=self.integrity.stats.dropped,
+            segments=self.integrity.stats.segments,
+            degraded=self._degraded(asm.now, det),
         )
+
+    def _degraded(self, now: float, det: DetectionStage) -> bool:
+        """A bus-level condition in the last ``DEGRADED_HOLD`` seconds, or a segment
+        boundary whose restarted residuals are still warming up."""
+        events = self.integrity.events
+        if not events:
+            return False
+        last = events[-1]
+        if now - last.time < DEGRADED_HOLD:
+            return True
+        return self.integrity.stats.segments > 1 and bool(det.warming_up())
 
     # ---- the stages' state under the names it had before the split ------------------------
     @property

@@ -289,7 +289,7 @@ def _clean_block(session: DiagnosisSession, fa: FrameArrays) -> Block | None:
         if len(masses) > 1:
             return None  # the payload mass changes: the frame path applies it in place
         ignore.add(status.frame_id)
-    return assemble_clean(db, fa, ignore)
+    return assemble_clean(db, fa, ignore, session.diag.integrity.gap)
 
 
 def _run_block(

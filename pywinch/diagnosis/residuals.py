@@ -458,6 +458,12 @@ class ResidualStage:
         self._last: dict[str, float] = {}  # last sample of the previous run
         self._mass_events: list[tuple[int, float]] = []  # (first sample index, payload mass)
         self._mass_users = [r for r in self.names if "z_pl" in GENERATORS[r].measurements]
+        self._restart_all = False
+
+    def restart_all(self) -> None:
+        """A segment boundary (integrity.py): from the next run on every residual's filters
+        restart and its decisions start over, as after a suspension."""
+        self._restart_all = True
 
     def settling_time(self, residual: str) -> float:
         """Seconds a residual's filters take to settle after a restart: a triple pole's
@@ -498,6 +504,10 @@ class ResidualStage:
         lost = quality.lost
         newly = frozenset(r for r in self.names if self.streams_of[r] & lost)
         resumed = self.suspended - newly
+        if self._restart_all:
+            self._restart_all = False
+            self._last.clear()
+            resumed = frozenset(self.names) - newly
         if resumed:  # measurements back: restart filters
             self.bank.reset(sorted(resumed))
         self.suspended = newly

@@ -11,6 +11,7 @@ events to the alarm manager (``update``) and restarts the detection on an acknow
 
 from __future__ import annotations
 
+import math
 import time
 from collections import Counter, deque
 
@@ -74,6 +75,7 @@ class DiagnosisSession:
         self.sent_count: Counter[str] = Counter()
         self.now = 0.0
         self.first_time: float | None = None  # timestamp of the first frame diagnosed
+        self._clock = -math.inf  # the integrity stage's clock at the last frame
         self.heard_at = time.monotonic()  # when the last frame was pushed (for ``idle``)
         self.adapter: BusAdapter | None = None  # a vendor bus mapped onto the contract
         # The design's residuals not computed (a reduced sensor set the user asked for),
@@ -98,8 +100,9 @@ class DiagnosisSession:
         return self._push(timestamp, frame_id, data)
 
     def _push(self, timestamp: float, frame_id: int, data: bytes) -> list[AlarmEvent]:
-        self.now = max(self.now, timestamp)
         if frame_id == self.ack_id:
+            if math.isfinite(timestamp):
+                self.now = max(self.now, timestamp)
             _, before = self.step()  # everything up to the acknowledge counts as acknowledged
             event = self.alarms.handle_ack(timestamp, data)
             notices = self.alarms.take_notices()  # ack storm, refused acknowledge
@@ -107,9 +110,14 @@ class DiagnosisSession:
                 return [*before, *notices]
             self.diag.acknowledge()  # the fired set cleared, the CUSUMs restart
             return [*before, *notices, event]
-        if self.first_time is None:
-            self.first_time = timestamp
         self.diag.push(timestamp, frame_id, data)
+        clock = self.diag.integrity.clock  # the integrity stage's: bad timestamps left out
+        if clock is not None:
+            if self.first_time is None:
+                self.first_time = clock
+            # the clock goes back only at a segment boundary (a second log joined on)
+            self.now = clock if clock < self._clock else max(self.now, clock)
+            self._clock = clock
         return []
 
     def step(self, flush: bool = False) -> tuple[list[WindowResult], list[AlarmEvent]]:
@@ -120,8 +128,13 @@ class DiagnosisSession:
     def update(self, now: float) -> list[AlarmEvent]:
         """Hand the diagnoser's new isolation and sensor events to the alarm manager (after
         samples were run outside ``step``: the offline fast path); the new alarm events."""
+        integrity = [
+            AlarmEvent(ev.time, ev.kind, (), self.alarms.isolation, ev.streams)
+            for ev in self.diag.take_integrity_events()
+        ]
+        self.alarms.events.extend(integrity)
         isolations, sensors = self.diag.take_events()
-        return self.alarms.update(now, isolations, sensors)
+        return integrity + self.alarms.update(now, isolations, sensors)
 
     def status(self) -> DiagnosisStatus:
         """The diagnosis now: streams, residual states, CUSUMs, isolation, frame counts."""

@@ -242,6 +242,7 @@ class _DepthStream(_Stream):
     # (index of the drive sample completed when it arrived, payload)
     frames: deque[tuple[int, int]] = field(default_factory=deque)
     prev: tuple[int, int] | None = None
+    origin: int = 0  # the first drive sample of the segment (never heard before it)
     _decoded: dict[int, dict[str, float]] = field(default_factory=dict)
 
     def arrive(
@@ -276,7 +277,7 @@ class _DepthStream(_Stream):
         if self.prev is None:
             if self.frames:
                 return (self.frames[0][1], self.frames[0][1], 0.0, HELD)
-            return (0, 0, 0.0, LOST) if done > ticks else None
+            return (0, 0, 0.0, LOST) if done - self.origin > ticks else None
         k0, p0 = self.prev
         if self.frames:
             k1, p1 = self.frames[0]
@@ -360,21 +361,35 @@ class _DriveTicks:
             heard = [t for m in self.members if (t := m.last_time) is not None]
             quiet = timestamp - max(heard) if heard else math.inf
             if not (counter == self.next and quiet < modulus * member.cycle):
-                self.next = None
-                self.partial.clear()
-                self.partial_time.clear()
-                for m in self.members:  # members not heard since count from here
-                    m.heard_index = completed - 1
+                self.restart(completed)
         if self.next is not None:
             ahead = (counter - self.next) % modulus
-            if ahead >= modulus // 2 or member.name in self.partial.get(counter, {}):
-                member.invalid("out_of_order")  # a sample already emitted, or a duplicate
+            if ahead >= modulus // 2:
+                # A tick already emitted: a duplicate or reordered frame, or the frame of a
+                # member that was LOST there (the tick completed without it). Either way the
+                # member is alive at that tick: its next tick waits for it again, so that a
+                # member back from an outage rejoins instead of trailing its ticks for good.
+                back = (self.next - counter) % modulus
+                member.heard_index = max(member.heard_index, completed - back)
+                member.invalid("out_of_order")
+                return False
+            if member.name in self.partial.get(counter, {}):
+                member.invalid("out_of_order")  # a duplicate
                 return False
         entry = self.partial.setdefault(counter, {})
         self.partial_time.setdefault(counter, timestamp)
         entry[member.name] = payload
         member.heard_index = max(member.heard_index, self.tick_index(counter, completed))
         return all(m.name in entry or self.member_lost(m, counter, completed) for m in self.members)
+
+    def restart(self, completed: int) -> None:
+        """Count afresh from the next frame (after an outage, or a counter jump that the
+        time does not explain): the ticks missed are not placed on the grid."""
+        self.next = None
+        self.partial.clear()
+        self.partial_time.clear()
+        for m in self.members:  # members not heard since count from here
+            m.heard_index = completed - 1
 
     def complete(self, counter: int, completed: int, now: float, ready: deque[_Ready]) -> int:
         """Tick ``counter`` and every tick before it not yet emitted go to ``ready`` (ticks

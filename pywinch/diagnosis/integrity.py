@@ -1,0 +1,281 @@
+"""Stream integrity: the stage between the received frames and the sample assembly.
+
+Every frame passes here first, live and offline alike, and its verdict depends only on the
+frames before it (and, for a suspicious timestamp, on the one frame after it), so the live
+service and a replay of its log decide the same. The stage finds the discontinuities that
+the assembler's rolling-counter bookkeeping alone would mistake for data:
+
+- **bad timestamps**: a non-finite timestamp is dropped. A frame more than ``JUMP`` ahead of
+  the clock or more than ``BACK`` behind it is held until the next frame: if that one
+  confirms the new time (it is near it), the time really jumped (a stall, a clock step, a
+  second log joined on); if not, the held frame's timestamp was corrupt and it is dropped
+  (``bad_timestamp``). So one corrupt timestamp (+1 s, 10⁹ s, backwards) never moves the
+  clock that the sensor timeouts run on.
+- **duplicates and replays**: a sensor frame out of its counter's order (or back in time)
+  whose exact payload (counter included) was taken from its stream in the last ``HISTORY``
+  frames is a copy (a repeated block of log lines, a burst replayed alongside the live
+  stream) and is dropped. A frame in order is never a copy: payloads recur by themselves
+  (the bearings' 4-bit counters and quantised values, a winch at standstill).
+- **counter jumps**: a stream whose counter jumps further ahead than the time since its last
+  frame explains restarts its counting (``counter_jump``): the assembler treats it as back
+  after an outage and aligns it to its own tick, instead of bridging tens of frames that
+  were never sent and shifting it against the other streams for good.
+- **the whole bus silent** for more than ``BUS_GAP`` whose frames do not simply go on (a
+  counter that continues means the frames were delayed, a stall: nothing is lost), and
+  **time going backwards** for good (two logs joined with ``cat``, a restarted recorder):
+  a segment boundary (``bus_gap``, ``log_segment``). The assembler then starts counting
+  afresh, the samples of the gap do not exist (they are never fed to a filter), and every
+  residual's filters and CUSUM restart with their warm-up.
+
+The verdicts come out as ``Admitted`` frames with an action for the assembler, and every
+condition as an ``IntegrityEvent`` (the timeline, JSON, and ``GW_Status.gw_state`` =
+degraded while the diagnosis recovers from it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from cantools.database.can import Database
+
+from pywinch.dbc import cycle_time_s
+
+__all__ = [
+    "BACK",
+    "BUS_GAP",
+    "HISTORY",
+    "JUMP",
+    "Admitted",
+    "IntegrityEvent",
+    "IntegrityStats",
+    "StreamIntegrity",
+]
+
+#: A frame this far ahead of the clock [s of timestamps] is held until the next confirms it.
+JUMP = 0.1
+#: A frame this far behind the clock is held too (frames of one bus may jitter by less).
+BACK = 0.005
+#: Every sensor stream silent this long [s], counters not going on: a segment boundary.
+BUS_GAP = 0.005
+#: Copies after this long [s] without one are reported as a new ``duplicates`` event.
+COPIES_QUIET = 1.0
+#: Frames per stream whose payloads are remembered to tell copies (2 s of a 1 ms stream).
+HISTORY = 2048
+
+# Actions for the assembler, before it takes the frame.
+PASS, SEGMENT, RESTART = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class IntegrityEvent:
+    """A discontinuity of the frames: when, what, which streams, and in words."""
+
+    time: float
+    kind: str  # bus_gap, log_segment, time_jump, bad_timestamp, duplicates, counter_jump
+    streams: tuple[str, ...] = ()
+    detail: str = ""
+
+
+#: The kinds of event, for the counts and the timeline.
+KINDS = ("bus_gap", "log_segment", "time_jump", "bad_timestamp", "duplicates", "counter_jump")
+
+
+@dataclass
+class IntegrityStats:
+    """What the integrity stage found, counted by kind (frames dropped: its own count)."""
+
+    events: dict[str, int] = field(default_factory=lambda: dict.fromkeys(KINDS, 0))
+    dropped: int = 0  # frames never handed to the assembler (bad time, copies)
+    copies: int = 0  # of them copies (duplicated or replayed frames)
+    segments: int = 1  # the log's / the bus's continuous segments so far
+
+
+# A frame handed on: (timestamp, identifier, data, action for the assembler)
+Admitted = tuple[float, int, bytes, int]
+
+
+@dataclass(eq=False)
+class _Track:
+    """One sensor stream as the integrity stage follows it."""
+
+    name: str
+    counter_start: int
+    counter_mask: int
+    modulus: int
+    cycle: float  # timestamp seconds
+    timeout: float  # silence after which its counting starts afresh anyway
+    next: int | None = None
+    last_time: float = -math.inf
+    last_content: int = -1
+    recent: dict[int, int] = field(default_factory=dict)  # payload -> copies in history
+    order: list[int] = field(default_factory=list)  # history ring
+    head: int = 0
+
+    def remember(self, payload: int) -> None:
+        """A frame taken: its payload joins the history (the oldest leaves it)."""
+        recent = self.recent
+        recent[payload] = recent.get(payload, 0) + 1
+        if len(self.order) < HISTORY:
+            self.order.append(payload)
+            return
+        old = self.order[self.head]
+        self.order[self.head] = payload
+        self.head = (self.head + 1) % HISTORY
+        left = recent[old] - 1
+        if left:
+            recent[old] = left
+        else:
+            del recent[old]
+
+    def forget_counting(self) -> None:
+        """A segment boundary: the counter is followed afresh (the history stays)."""
+        self.next = None
+        self.last_time = -math.inf
+
+
+class StreamIntegrity:
+    """Frames in (``push``), the frames to assemble with their actions out."""
+
+    def __init__(self, db: Database, time_scale: float = 1.0, streams: tuple[str, ...] = ()):
+        """``streams``: the sensor messages (each with a ``*_counter`` signal and a cycle
+        time); ``time_scale`` as for the assembler (the cycles stretch by its inverse)."""
+        from pywinch.diagnosis.assembly import _counter_layout, stream_timeout
+
+        self.tracks: dict[int, _Track] = {}
+        for name in streams:
+            msg = db.get_message_by_name(name)
+            start, bits = _counter_layout(msg)
+            cycle = cycle_time_s(msg) or 0.001
+            self.tracks[msg.frame_id] = _Track(
+                name,
+                start,
+                ((1 << bits) - 1) << start,
+                1 << bits,
+                cycle / time_scale,
+                stream_timeout(cycle, bits) / time_scale,
+            )
+        self.gap = BUS_GAP / time_scale
+        self.clock: float | None = None  # the latest timestamp taken
+        self.last_sensor: float | None = None  # the latest sensor frame taken
+        self.pending: tuple[float, int, bytes] | None = None
+        self.events: list[IntegrityEvent] = []
+        self.stats = IntegrityStats()
+        self._dup_last: float | None = None  # clock at the last copy dropped
+
+    # ---- input ---------------------------------------------------------------------------
+    def push(self, t: float, frame_id: int, data: bytes) -> list[Admitted]:
+        """One received frame; the frames to hand to the assembler now (none, it, or a held
+        one before it) with their actions."""
+        if not math.isfinite(t):
+            self._drop_time(self.clock if self.clock is not None else 0.0, "not finite")
+            return []
+        out: list[Admitted] = []
+        clock = self.clock
+        if self.pending is not None:
+            pt, pid, pdata = self.pending
+            self.pending = None
+            assert clock is not None
+            back = pt < clock - BACK
+            confirmed = t >= pt - BACK and (not back or t < clock - BACK)
+            if confirmed:
+                out += self._take(pt, pid, pdata, backwards=back)
+                clock = self.clock
+            else:
+                self._drop_time(pt, f"{pt - clock:+.6g} s off the clock")
+        track = self.tracks.get(frame_id)
+        if clock is not None and (t > clock + JUMP or t < clock - BACK):
+            if track is None:
+                t = clock  # a passive frame: taken at the clock's time
+            elif t < clock - BACK and self._copy(track, frame_id, data):
+                return out  # a copy with its old timestamp (a repeated block of lines)
+            else:
+                self.pending = (t, frame_id, data)
+                return out
+        out += self._take(t, frame_id, data, backwards=False)
+        return out
+
+    def flush(self) -> None:
+        """The end of a log: a frame still held cannot be confirmed; it is dropped."""
+        if self.pending is not None:
+            pt = self.pending[0]
+            self.pending = None
+            self._drop_time(pt, "unconfirmed at the end")
+
+    # ---- decisions -----------------------------------------------------------------------
+    def _take(self, t: float, frame_id: int, data: bytes, backwards: bool) -> list[Admitted]:
+        track = self.tracks.get(frame_id)
+        if track is None:
+            self.clock = t if self.clock is None or backwards else max(self.clock, t)
+            return [(t, frame_id, data, PASS)]
+        payload = int.from_bytes(bytes(data[:8]).ljust(8, b"\0"), "little")
+        counter = (payload & track.counter_mask) >> track.counter_start
+        action = PASS
+        if backwards:
+            self._segment(t, "log_segment", f"time back by {(self.clock or t) - t:.6g} s")
+            action = SEGMENT
+        elif self.last_sensor is not None and t - self.last_sensor > self.gap:
+            quiet = t - self.last_sensor
+            if counter == track.next:  # delayed, not lost: the samples go on
+                if quiet > self.gap * 50:
+                    self._event(t, "time_jump", (), f"+{quiet:.6g} s, counters going on")
+            else:
+                self._segment(t, "bus_gap", f"every node silent {quiet:.6g} s")
+                action = SEGMENT
+        if action == PASS and self._copy(track, frame_id, data, payload, counter, t):
+            return []
+        if action == PASS and track.next is not None and t - track.last_time <= track.timeout:
+            ahead = (counter - track.next) % track.modulus
+            if 0 < ahead < track.modulus // 2:
+                explained = (t - track.last_time) / track.cycle + 2.0
+                if ahead > explained:
+                    self._event(t, "counter_jump", (track.name,), f"+{ahead} frames")
+                    action = RESTART
+            elif ahead:  # behind: reordered or a copy of a frame not remembered
+                self.clock = max(self.clock or t, t)
+                return [(t, frame_id, data, PASS)]  # the assembler drops it, counted
+        self.clock = t if self.clock is None or backwards else max(self.clock, t)
+        self.last_sensor = t if self.last_sensor is None or backwards else max(self.last_sensor, t)
+        track.next = (counter + 1) % track.modulus
+        track.last_time = t
+        track.last_content = payload & ~track.counter_mask
+        track.remember(payload)
+        return [(t, frame_id, data, action)]
+
+    def _copy(
+        self, track: _Track, frame_id: int, data: bytes, payload: int | None = None,
+        counter: int | None = None, t: float | None = None,
+    ) -> bool:  # fmt: skip
+        """A copy of a frame taken before (dropped and counted)."""
+        if payload is None:
+            payload = int.from_bytes(bytes(data[:8]).ljust(8, b"\0"), "little")
+        if payload not in track.recent:
+            return False
+        if counter is not None and t is not None and counter == track.next:
+            # In order: the stream going on. Its payloads recur by themselves (a short
+            # counter and quantised values, a winch at standstill), so only a frame out of
+            # its counter's order, or back in time, can be told a copy.
+            return False
+        self.stats.dropped += 1
+        self.stats.copies += 1
+        now = self.clock if self.clock is not None else 0.0
+        if self._dup_last is None or now - self._dup_last > COPIES_QUIET:
+            self._event(now, "duplicates", (track.name,), "copies of frames already taken")
+        self._dup_last = now
+        return True
+
+    def _segment(self, t: float, kind: str, detail: str) -> None:
+        self._event(t, kind, (), detail)
+        self.stats.segments += 1
+        for track in self.tracks.values():
+            track.forget_counting()
+        self.clock = t
+        self.last_sensor = None
+
+    def _drop_time(self, t: float, detail: str) -> None:
+        self.stats.dropped += 1
+        self._event(t, "bad_timestamp", (), detail)
+
+    def _event(self, t: float, kind: str, streams: tuple[str, ...], detail: str) -> None:
+        self.stats.events[kind] += 1
+        self.events.append(IntegrityEvent(t, kind, streams, detail))

@@ -1,0 +1,252 @@
+"""The bus-fault matrix (issue 13, items 1 and 5): every discontinuity of the frames on real
+plant runs, each case asserting (a) no false fault alarm, (b) the condition reported, and
+(c) that a thesis fault injected 5 s after the disturbance (f1: R_s x3, f3: +50 mA on i_a)
+is still detected and isolated with its usual delay (the undisturbed run's, plus at most
+``SLACK``). The figures are in docs/diagnosis.md (the integrity stage)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from pywinch.diagnosis.replay import ReplayResult
+from pywinch.diagnosis.session import Frame
+from tests.bus_faults_support import (
+    DISTURBED_BY,
+    SENSOR_ID,
+    SENSORS,
+    bad_time,
+    clock_step,
+    conditions,
+    counter_jump,
+    detection,
+    false_alarms,
+    fault_frames,
+    gap,
+    healthy,
+    joined,
+    reorder,
+    repeat_block,
+    replay_alongside,
+    restart,
+    usual_delay,
+)
+from tests.diagnosis_support import run, session
+
+#: Detection after a disturbance may take this much longer than undisturbed [s].
+SLACK = 0.25
+
+SEGMENT = {"bus_gap", "log_segment"}
+
+
+def check(
+    frames: list[Frame], fault: str, expect: set[str] | None, onset_shift: float = 0.0
+) -> ReplayResult:
+    """Replay; assert no false alarm, ``expect`` ⊆ the conditions reported (None: no
+    integrity condition at all), and the fault detected with its usual delay."""
+    result = run(frames)
+    onset = 11.0 + onset_shift
+    assert false_alarms(result, onset) == []
+    reported = conditions(result)
+    if expect is None:
+        assert not reported & {"bus_gap", "log_segment", "bad_timestamp", "duplicates"}
+    else:
+        assert expect <= reported, reported
+    delay = detection(result, fault, onset)
+    assert delay is not None, "the fault after the disturbance was not detected"
+    assert delay <= usual_delay(fault) + SLACK, (delay, usual_delay(fault))
+    return result
+
+
+def test_the_issue_reproduction_a_100_ms_gap_of_every_node_is_no_fault() -> None:
+    # awk -F'[()]' '!($2 >= 8.3 && $2 < 8.4)' h.log > gap.log (issue 13): exit 1 before
+    result = run(gap(list(healthy(12.0)), 8.3, 0.1))
+    assert [e.kind for e in result.events if e.kind == "raised"] == []
+    assert "bus_gap" in conditions(result)
+    status = result.session.status()
+    assert status.segments == 2 and status.integrity["bus_gap"] == 1
+
+
+# ---- gaps of the whole bus and of every node, 1 ms to 10 s ----------------------------------
+WHOLE_BUS_GAPS = (0.001, 0.002, 0.004, 0.009, 0.011, 0.03, 0.1, 0.3, 1.0, 3.0, 5.9)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("length", WHOLE_BUS_GAPS)
+def test_a_gap_of_the_whole_bus(length: float) -> None:
+    frames = gap(list(fault_frames("f1")), DISTURBED_BY - length, length)
+    check(frames, "f1", SEGMENT if length > 0.005 else set())
+
+
+NODE_GAPS = (0.003, 0.02, 0.3, 3.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("length", NODE_GAPS)
+@pytest.mark.parametrize("stream", SENSORS)
+def test_a_gap_of_one_node(stream: str, length: float) -> None:
+    frames = gap(list(fault_frames("f1")), DISTURBED_BY - length, length, {SENSOR_ID[stream]})
+    result = check(frames, "f1", set())
+    if length >= 0.02:
+        assert ("sensor_lost", (stream,)) in [(e.kind, e.sensors) for e in result.events]
+
+
+def test_the_rotor_encoder_rejoins_after_20_missing_frames() -> None:
+    # issue 13: it never rejoined, five residuals stayed suspended, an R_s fault went unseen
+    rotor = {SENSOR_ID["Drive_RotorEncoder"]}
+    result = check(gap(list(fault_frames("f1")), DISTURBED_BY - 0.02, 0.02, rotor), "f1", set())
+    assert result.session.status().suspended == frozenset()
+    assert result.stats.invalid < 10
+
+
+def test_a_ten_second_silence_of_the_whole_bus() -> None:
+    frames = list(fault_frames("f1"))
+    frames = [(t if t < 1.0 else t + 10.0, fid, d) for t, fid, d in gap(frames, 1.0, 0.2)]
+    check(frames, "f1", {"bus_gap"}, onset_shift=10.0)
+
+
+# ---- restarts: counters anew ----------------------------------------------------------------
+@pytest.mark.parametrize("down", [0.3, 3.0])
+def test_a_restart_of_every_node(down: float) -> None:
+    check(restart(list(fault_frames("f1")), DISTURBED_BY - down, down), "f1", {"bus_gap"})
+
+
+@pytest.mark.parametrize("stream", ["Drive_Currents", "DrumEncoder_Position", "Depth_Payload"])
+def test_a_restart_of_one_node(stream: str) -> None:
+    fid = {SENSOR_ID[s] for s in SENSORS if s.startswith(stream.split("_")[0])}
+    check(restart(list(fault_frames("f1")), DISTURBED_BY - 0.3, 0.3, fid), "f1", {"sensor_lost"})
+
+
+# ---- timestamps --------------------------------------------------------------------------------
+@pytest.mark.parametrize("value", [1.0, math.inf, 1e9, -1.0, -0.05])
+def test_one_corrupt_timestamp(value: float) -> None:
+    result = check(bad_time(list(fault_frames("f3")), DISTURBED_BY, value), "f3", {"bad_timestamp"})
+    status = result.session.status()
+    assert status.segments == 1
+    assert set(status.residuals) - status.suspended == set(status.residuals)
+
+
+@pytest.mark.parametrize("step", [1.0, 1e9])
+def test_the_clock_set_forward(step: float) -> None:
+    frames = clock_step(list(fault_frames("f3")), DISTURBED_BY, step)
+    result = run(frames)
+    assert false_alarms(result, 11.0 + step) == []
+    delay = detection(result, "f3", 11.0 + step)
+    assert delay is not None and delay <= usual_delay("f3") + SLACK
+
+
+def test_the_clock_set_back() -> None:
+    frames = clock_step(list(fault_frames("f3")), DISTURBED_BY, -3.0)
+    check(frames, "f3", {"log_segment"}, onset_shift=-3.0)
+
+
+# ---- copies, counter jumps, reordering -------------------------------------------------------
+@pytest.mark.parametrize("times", [1, 2, 3])
+def test_a_block_of_log_lines_repeated(times: int) -> None:
+    frames = repeat_block(list(fault_frames("f1")), DISTURBED_BY - 0.5, 0.5, times)
+    result = check(frames, "f1", {"duplicates"})
+    assert result.session.status().segments == 1
+
+
+@pytest.mark.parametrize("times", [1, 2, 3])
+def test_a_burst_replayed_alongside_the_live_stream(times: int) -> None:
+    frames = replay_alongside(list(fault_frames("f1")), DISTURBED_BY - 0.5, 0.5 / times, times)
+    check(frames, "f1", {"duplicates"})
+
+
+@pytest.mark.parametrize(
+    "stream", ["Drive_Currents", "DrumEncoder_Position", "Bearing1_Displacement"]
+)
+def test_a_counter_jump(stream: str) -> None:
+    fid = SENSOR_ID[stream]
+    if stream.startswith("Drive"):
+        ids = [SENSOR_ID[s] for s in SENSORS if s.startswith("Drive")]
+    else:
+        ids = [fid]
+    frames = list(fault_frames("f1"))
+    for i in ids:
+        frames = counter_jump(frames, DISTURBED_BY, i, 50)
+    result = check(frames, "f1", {"counter_jump"})
+    assert result.stats.lost < 10
+
+
+def test_reordered_frames() -> None:
+    check(reorder(list(fault_frames("f1")), DISTURBED_BY - 1.0, 1.0, 3), "f1", None)
+
+
+def test_two_logs_joined_with_cat() -> None:
+    frames = joined(list(healthy(4.0)), list(fault_frames("f1")))
+    result = run(frames)
+    assert false_alarms(result, 11.0) == []
+    assert "log_segment" in conditions(result)
+    delay = detection(result, "f1")
+    assert delay is not None and delay <= usual_delay("f1") + SLACK
+    assert result.session.status().segments == 2
+
+
+# ---- joining a running bus at every phase of its tick ---------------------------------------
+@pytest.mark.parametrize("skip", range(14))
+def test_the_service_started_at_every_phase_of_the_tick(skip: int) -> None:
+    frames = list(fault_frames("f1"))
+    start = next(i for i, f in enumerate(frames) if f[0] >= 2.0) + skip
+    result = check(frames[start:], "f1", None)
+    assert result.session.status().lost_streams == ()
+    assert result.stats.invalid <= 12
+
+
+# ---- the same live and offline --------------------------------------------------------------
+def test_live_and_replay_agree_on_a_disturbed_log() -> None:
+    frames = list(fault_frames("f3"))
+    frames = gap(frames, 3.0, 0.05)
+    frames = bad_time(frames, 4.0, 1e9)
+    frames = repeat_block(frames, 5.0, 0.2, 2)
+    frames = restart(frames, 5.5, 0.3)
+    offline = run(frames)
+    live = session()
+    events = []
+    for t, fid, data in frames:
+        events += live.push(t, fid, data)
+        events += live.step()[1]
+    events += live.step(flush=True)[1]
+    key = [(e.time, e.kind, e.residuals, e.sensors) for e in offline.events]
+    assert [(e.time, e.kind, e.residuals, e.sensors) for e in events] == key
+    assert live.status().integrity == offline.session.status().integrity
+
+
+# ---- random disturbances on a healthy run ---------------------------------------------------
+@pytest.mark.slow
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.lists(
+        st.tuples(
+            st.sampled_from(["gap", "node", "repeat", "reorder", "time", "jump"]),
+            st.floats(1.0, 8.5),
+            st.floats(0.001, 0.6),
+            st.integers(0, 6),
+        ),
+        min_size=1,
+        max_size=4,
+    )
+)
+def test_random_disturbances_raise_no_fault_alarm(
+    plan: list[tuple[str, float, float, int]],
+) -> None:
+    frames = list(healthy(10.0))
+    for kind, t0, length, k in plan:
+        if kind == "gap":
+            frames = gap(frames, t0, length)
+        elif kind == "node":
+            frames = gap(frames, t0, length, {SENSOR_ID[SENSORS[k]]})
+        elif kind == "repeat":
+            frames = repeat_block(frames, t0, length, 1 + k % 3)
+        elif kind == "reorder":
+            frames = reorder(frames, t0, length, k)
+        elif kind == "time":
+            frames = bad_time(frames, t0, [1.0, math.inf, 1e9, -1.0][k % 4])
+        else:
+            frames = counter_jump(frames, t0, SENSOR_ID[SENSORS[k]], 17 + 10 * k)
+    result = run(frames)
+    assert [e.time for e in result.events if e.kind == "raised"] == []
