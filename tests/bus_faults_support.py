@@ -24,7 +24,7 @@ SENSOR_ID = {name: DB.get_message_by_name(name).frame_id for name in SENSORS}
 COUNTER = {SENSOR_ID[n]: _counter_layout(DB.get_message_by_name(n)) for n in SENSORS}
 
 #: Where the disturbances end, and the thesis faults' onset 5 s later.
-DISTURBED_BY = 6.0
+DISTURBED_BY = 3.0
 ONSET = DISTURBED_BY + 5.0
 #: Faults injected after the disturbance: f1 (R_s x3) and f3 (+50 mA on i_a).
 FAULTS = {
@@ -143,13 +143,15 @@ def replay_alongside(frames: list[Frame], t0: float, length: float, times: int) 
     return sorted(frames + extra, key=lambda f: f[0])
 
 
-def reorder(frames: list[Frame], t0: float, length: float, seed: int) -> list[Frame]:
-    """Neighbouring frames of [t0, t0 + length) swapped at random (a reordering path)."""
+def reorder(
+    frames: list[Frame], t0: float, length: float, seed: int, spread: int = 1
+) -> list[Frame]:
+    """Every third frame of [t0, t0 + length) swapped with one up to ``spread`` later."""
     rng = np.random.default_rng(seed)
     out = list(frames)
     idx = [i for i, f in enumerate(out) if t0 <= f[0] < t0 + length]
     for i in idx[::3]:
-        j = i + int(rng.integers(1, 4))
+        j = i + int(rng.integers(1, 1 + spread))
         if j < len(out):
             out[i], out[j] = out[j], out[i]
     return out

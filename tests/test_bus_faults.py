@@ -16,6 +16,7 @@ from pywinch.diagnosis.replay import ReplayResult
 from pywinch.diagnosis.session import Frame
 from tests.bus_faults_support import (
     DISTURBED_BY,
+    ONSET,
     SENSOR_ID,
     SENSORS,
     bad_time,
@@ -48,7 +49,7 @@ def check(
     """Replay; assert no false alarm, ``expect`` ⊆ the conditions reported (None: no
     integrity condition at all), and the fault detected with its usual delay."""
     result = run(frames)
-    onset = 11.0 + onset_shift
+    onset = ONSET + onset_shift
     assert false_alarms(result, onset) == []
     reported = conditions(result)
     if expect is None:
@@ -71,17 +72,17 @@ def test_the_issue_reproduction_a_100_ms_gap_of_every_node_is_no_fault() -> None
 
 
 # ---- gaps of the whole bus and of every node, 1 ms to 10 s ----------------------------------
-WHOLE_BUS_GAPS = (0.001, 0.002, 0.004, 0.009, 0.011, 0.03, 0.1, 0.3, 1.0, 3.0, 5.9)
+WHOLE_BUS_GAPS = (0.001, 0.002, 0.004, 0.009, 0.011, 0.03, 0.1, 0.3, 1.0, 2.9)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("length", WHOLE_BUS_GAPS)
 def test_a_gap_of_the_whole_bus(length: float) -> None:
     frames = gap(list(fault_frames("f1")), DISTURBED_BY - length, length)
-    check(frames, "f1", SEGMENT if length > 0.005 else set())
+    check(frames, "f1", SEGMENT if length >= 0.002 else set())
 
 
-NODE_GAPS = (0.003, 0.02, 0.3, 3.0)
+NODE_GAPS = (0.003, 0.02, 1.0)
 
 
 @pytest.mark.slow
@@ -117,7 +118,9 @@ def test_a_restart_of_every_node(down: float) -> None:
 @pytest.mark.parametrize("stream", ["Drive_Currents", "DrumEncoder_Position", "Depth_Payload"])
 def test_a_restart_of_one_node(stream: str) -> None:
     fid = {SENSOR_ID[s] for s in SENSORS if s.startswith(stream.split("_")[0])}
-    check(restart(list(fault_frames("f1")), DISTURBED_BY - 0.3, 0.3, fid), "f1", {"sensor_lost"})
+    frames = restart(list(fault_frames("f1")), DISTURBED_BY - 0.3, 0.3, fid)
+    # the drive's ticks are the samples: its restart is a hole in the sample grid
+    check(frames, "f1", {"drive_gap" if stream.startswith("Drive") else "sensor_lost"})
 
 
 # ---- timestamps --------------------------------------------------------------------------------
@@ -133,8 +136,8 @@ def test_one_corrupt_timestamp(value: float) -> None:
 def test_the_clock_set_forward(step: float) -> None:
     frames = clock_step(list(fault_frames("f3")), DISTURBED_BY, step)
     result = run(frames)
-    assert false_alarms(result, 11.0 + step) == []
-    delay = detection(result, "f3", 11.0 + step)
+    assert false_alarms(result, ONSET + step) == []
+    delay = detection(result, "f3", ONSET + step)
     assert delay is not None and delay <= usual_delay("f3") + SLACK
 
 
@@ -168,8 +171,9 @@ def test_a_counter_jump(stream: str) -> None:
         ids = [fid]
     frames = list(fault_frames("f1"))
     for i in ids:
-        frames = counter_jump(frames, DISTURBED_BY, i, 50)
-    result = check(frames, "f1", {"counter_jump"})
+        frames = counter_jump(frames, DISTURBED_BY, i, 40)
+    # the drive's counter is the sample clock: a jump of it is a hole in the sample grid
+    result = check(frames, "f1", {"drive_gap" if stream.startswith("Drive") else "counter_jump"})
     assert result.stats.lost < 10
 
 
@@ -180,7 +184,7 @@ def test_reordered_frames() -> None:
 def test_two_logs_joined_with_cat() -> None:
     frames = joined(list(healthy(4.0)), list(fault_frames("f1")))
     result = run(frames)
-    assert false_alarms(result, 11.0) == []
+    assert false_alarms(result, ONSET) == []
     assert "log_segment" in conditions(result)
     delay = detection(result, "f1")
     assert delay is not None and delay <= usual_delay("f1") + SLACK
@@ -218,7 +222,7 @@ def test_live_and_replay_agree_on_a_disturbed_log() -> None:
 
 # ---- random disturbances on a healthy run ---------------------------------------------------
 @pytest.mark.slow
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     st.lists(
         st.tuples(

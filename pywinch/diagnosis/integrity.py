@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 from cantools.database.can import Database
 
 from pywinch.dbc import cycle_time_s
+from pywinch.diagnosis.assembly import _counter_layout, stream_timeout
 
 __all__ = [
     "BACK",
@@ -56,8 +57,14 @@ __all__ = [
 JUMP = 0.1
 #: A frame this far behind the clock is held too (frames of one bus may jitter by less).
 BACK = 0.005
-#: Every sensor stream silent this long [s], counters not going on: a segment boundary.
-BUS_GAP = 0.005
+#: Every sensor stream (or the drive) silent this long [s], counters not going on: a
+#: segment boundary (one drive tick lost is bridged; two or more leave the filters a step).
+BUS_GAP = 0.0025
+#: Frames a counter may run ahead of the time since the stream's last frame (jitter of
+#: the timestamps, a frame reordered with its neighbour) before it counts as a jump.
+JITTER = 2.0
+#: A stall (counters going on) longer than this [s] is reported as a ``time_jump``.
+STALL = 0.25
 #: Copies after this long [s] without one are reported as a new ``duplicates`` event.
 COPIES_QUIET = 1.0
 #: Frames per stream whose payloads are remembered to tell copies (2 s of a 1 ms stream).
@@ -72,13 +79,21 @@ class IntegrityEvent:
     """A discontinuity of the frames: when, what, which streams, and in words."""
 
     time: float
-    kind: str  # bus_gap, log_segment, time_jump, bad_timestamp, duplicates, counter_jump
+    kind: str  # bus_gap, drive_gap, log_segment, time_jump, bad_timestamp, duplicates, counter_jump
     streams: tuple[str, ...] = ()
     detail: str = ""
 
 
 #: The kinds of event, for the counts and the timeline.
-KINDS = ("bus_gap", "log_segment", "time_jump", "bad_timestamp", "duplicates", "counter_jump")
+KINDS = (
+    "bus_gap",
+    "drive_gap",
+    "log_segment",
+    "time_jump",
+    "bad_timestamp",
+    "duplicates",
+    "counter_jump",
+)
 
 
 @dataclass
@@ -107,7 +122,6 @@ class _Track:
     timeout: float  # silence after which its counting starts afresh anyway
     next: int | None = None
     last_time: float = -math.inf
-    last_content: int = -1
     recent: dict[int, int] = field(default_factory=dict)  # payload -> copies in history
     order: list[int] = field(default_factory=list)  # history ring
     head: int = 0
@@ -129,19 +143,27 @@ class _Track:
             del recent[old]
 
     def forget_counting(self) -> None:
-        """A segment boundary: the counter is followed afresh (the history stays)."""
+        """A segment boundary: the counter is followed afresh, copies told afresh."""
         self.next = None
         self.last_time = -math.inf
+        self.recent.clear()
+        self.order.clear()
+        self.head = 0
 
 
 class StreamIntegrity:
     """Frames in (``push``), the frames to assemble with their actions out."""
 
-    def __init__(self, db: Database, time_scale: float = 1.0, streams: tuple[str, ...] = ()):
+    def __init__(
+        self,
+        db: Database,
+        time_scale: float = 1.0,
+        streams: tuple[str, ...] = (),
+        clock: tuple[str, ...] = (),
+    ) -> None:
         """``streams``: the sensor messages (each with a ``*_counter`` signal and a cycle
-        time); ``time_scale`` as for the assembler (the cycles stretch by its inverse)."""
-        from pywinch.diagnosis.assembly import _counter_layout, stream_timeout
-
+        time); ``clock``: those of them whose ticks are the samples (the drive's);
+        ``time_scale`` as for the assembler (the cycles stretch by its inverse)."""
         self.tracks: dict[int, _Track] = {}
         for name in streams:
             msg = db.get_message_by_name(name)
@@ -156,6 +178,10 @@ class StreamIntegrity:
                 stream_timeout(cycle, bits) / time_scale,
             )
         self.gap = BUS_GAP / time_scale
+        self.stall = STALL / time_scale
+        # the drive's messages: their ticks are the samples (``clock``: its frames)
+        self.clock_ids = frozenset(i for i, tr in self.tracks.items() if tr.name in clock)
+        self.last_clock = -math.inf
         self.clock: float | None = None  # the latest timestamp taken
         self.last_sensor: float | None = None  # the latest sensor frame taken
         self.pending: tuple[float, int, bytes] | None = None
@@ -167,6 +193,29 @@ class StreamIntegrity:
     def push(self, t: float, frame_id: int, data: bytes) -> list[Admitted]:
         """One received frame; the frames to hand to the assembler now (none, it, or a held
         one before it) with their actions."""
+        track = self.tracks.get(frame_id)
+        last = self.last_sensor
+        if track is not None and self.pending is None and last is not None:
+            # The common case, decided first: a sensor frame in its counter's order, with
+            # the bus going on (no gap, no jump): taken as it is.
+            payload = int.from_bytes(data, "little")
+            counter = (payload & track.counter_mask) >> track.counter_start
+            if (
+                counter == track.next
+                and last - BACK <= t <= last + self.gap
+                and t >= track.last_time - BACK
+                and t >= self.clock - BACK  # type: ignore[operator]  # set with last
+            ):
+                if t > last:
+                    self.last_sensor = t
+                    if self.clock is None or t > self.clock:
+                        self.clock = t
+                if frame_id in self.clock_ids and t > self.last_clock:
+                    self.last_clock = t
+                track.next = (counter + 1) % track.modulus
+                track.last_time = t
+                track.remember(payload)
+                return [(t, frame_id, data, PASS)]
         if not math.isfinite(t):
             self._drop_time(self.clock if self.clock is not None else 0.0, "not finite")
             return []
@@ -208,7 +257,7 @@ class StreamIntegrity:
         if track is None:
             self.clock = t if self.clock is None or backwards else max(self.clock, t)
             return [(t, frame_id, data, PASS)]
-        payload = int.from_bytes(bytes(data[:8]).ljust(8, b"\0"), "little")
+        payload = int.from_bytes(data, "little")  # at most 8 bytes (else: wrong length)
         counter = (payload & track.counter_mask) >> track.counter_start
         action = PASS
         if backwards:
@@ -217,17 +266,31 @@ class StreamIntegrity:
         elif self.last_sensor is not None and t - self.last_sensor > self.gap:
             quiet = t - self.last_sensor
             if counter == track.next:  # delayed, not lost: the samples go on
-                if quiet > self.gap * 50:
+                if quiet > self.stall:
                     self._event(t, "time_jump", (), f"+{quiet:.6g} s, counters going on")
             else:
                 self._segment(t, "bus_gap", f"every node silent {quiet:.6g} s")
                 action = SEGMENT
-        if action == PASS and self._copy(track, frame_id, data, payload, counter, t):
+        elif frame_id in self.clock_ids and track.next is not None and counter != track.next:
+            # The drive's ticks are the samples: a hole in them (silent, or a counter jump
+            # the time does not explain) is a hole in the sample grid for every residual.
+            quiet = t - self.last_clock
+            ahead = (counter - track.next) % track.modulus
+            own = (t - track.last_time) / track.cycle  # its own silence, in frames
+            if quiet > self.gap or (ahead < track.modulus // 2 and ahead > own + JITTER):
+                detail = f"silent {quiet:.6g} s" if quiet > self.gap else f"counter +{ahead}"
+                self._segment(t, "drive_gap", f"the drive (the sample clock) {detail}")
+                action = SEGMENT
+        if (
+            action == PASS
+            and payload in track.recent
+            and self._copy(track, frame_id, data, payload, counter, t)
+        ):
             return []
         if action == PASS and track.next is not None and t - track.last_time <= track.timeout:
             ahead = (counter - track.next) % track.modulus
             if 0 < ahead < track.modulus // 2:
-                explained = (t - track.last_time) / track.cycle + 2.0
+                explained = (t - track.last_time) / track.cycle + JITTER
                 if ahead > explained:
                     self._event(t, "counter_jump", (track.name,), f"+{ahead} frames")
                     action = RESTART
@@ -236,9 +299,10 @@ class StreamIntegrity:
                 return [(t, frame_id, data, PASS)]  # the assembler drops it, counted
         self.clock = t if self.clock is None or backwards else max(self.clock, t)
         self.last_sensor = t if self.last_sensor is None or backwards else max(self.last_sensor, t)
+        if frame_id in self.clock_ids:
+            self.last_clock = t if action == SEGMENT else max(self.last_clock, t)
         track.next = (counter + 1) % track.modulus
         track.last_time = t
-        track.last_content = payload & ~track.counter_mask
         track.remember(payload)
         return [(t, frame_id, data, action)]
 
@@ -248,14 +312,18 @@ class StreamIntegrity:
     ) -> bool:  # fmt: skip
         """A copy of a frame taken before (dropped and counted)."""
         if payload is None:
-            payload = int.from_bytes(bytes(data[:8]).ljust(8, b"\0"), "little")
+            payload = int.from_bytes(data, "little")
         if payload not in track.recent:
             return False
-        if counter is not None and t is not None and counter == track.next:
-            # In order: the stream going on. Its payloads recur by themselves (a short
-            # counter and quantised values, a winch at standstill), so only a frame out of
-            # its counter's order, or back in time, can be told a copy.
-            return False
+        if counter is not None and t is not None:
+            if track.next is None or counter == track.next:
+                # In order: the stream going on. Its payloads recur by themselves (a short
+                # counter and quantised values, a winch at standstill), so only a frame out
+                # of its counter's order, or back in time, can be told a copy.
+                return False
+            ahead = (counter - track.next) % track.modulus
+            if ahead < track.modulus // 2 and ahead <= (t - track.last_time) / track.cycle:
+                return False  # frames lost, the time says so: the stream going on
         self.stats.dropped += 1
         self.stats.copies += 1
         now = self.clock if self.clock is not None else 0.0

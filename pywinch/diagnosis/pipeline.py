@@ -56,6 +56,7 @@ from pywinch.diagnosis.design import Calibration, DiagnosisDesign
 from pywinch.diagnosis.detection import DetectionEvent, DetectionStage, WindowResult
 from pywinch.diagnosis.features import BearingFeatureStage, FeatureCalibration
 from pywinch.diagnosis.integrity import (
+    PASS,
     RESTART,
     SEGMENT,
     IntegrityEvent,
@@ -153,7 +154,9 @@ class Diagnoser:
         if missing:
             raise ValueError(f"calibration has no entry for residual(s) {', '.join(missing)}")
         self.assembler = SampleAssembler(db, time_scale=time_scale)
-        self.integrity = StreamIntegrity(db, time_scale, (*DRIVE_GROUP, *SAME_RATE, *SLOW))
+        self.integrity = StreamIntegrity(
+            db, time_scale, (*DRIVE_GROUP, *SAME_RATE, *SLOW), DRIVE_GROUP
+        )
         self.measurement_stream = measurement_streams(db)  # measurement -> message
         self.available = available if available is not None else set(self.measurement_stream)
         self.residuals = [
@@ -208,7 +211,11 @@ class Diagnoser:
     def push(self, timestamp: float, frame_id: int, data: bytes | bytearray) -> None:
         """One received frame (call ``process`` to run the completed samples). It passes the
         integrity stage first, which may hold it, drop it, or start a new segment."""
-        for t, fid, d, action in self.integrity.push(timestamp, frame_id, bytes(data)):
+        admitted = self.integrity.push(timestamp, frame_id, bytes(data))
+        if len(admitted) == 1 and admitted[0][3] == PASS:  # the common case
+            self._push(admitted[0][0], frame_id, admitted[0][2])
+            return
+        for t, fid, d, action in admitted:
             if action == SEGMENT:
                 self._new_segment()
             elif action == RESTART:
