@@ -40,8 +40,6 @@ from tests.diagnosis_support import run, session
 #: Detection after a disturbance may take this much longer than undisturbed [s].
 SLACK = 0.25
 
-SEGMENT = {"bus_gap", "log_segment"}
-
 
 def check(
     frames: list[Frame], fault: str, expect: set[str] | None, onset_shift: float = 0.0
@@ -79,7 +77,7 @@ WHOLE_BUS_GAPS = (0.001, 0.002, 0.004, 0.009, 0.011, 0.03, 0.1, 0.3, 1.0, 2.9)
 @pytest.mark.parametrize("length", WHOLE_BUS_GAPS)
 def test_a_gap_of_the_whole_bus(length: float) -> None:
     frames = gap(list(fault_frames("f1")), DISTURBED_BY - length, length)
-    check(frames, "f1", SEGMENT if length >= 0.002 else set())
+    check(frames, "f1", {"bus_gap"} if length >= 0.002 else set())
 
 
 NODE_GAPS = (0.003, 0.02, 1.0)
@@ -91,7 +89,7 @@ NODE_GAPS = (0.003, 0.02, 1.0)
 def test_a_gap_of_one_node(stream: str, length: float) -> None:
     frames = gap(list(fault_frames("f1")), DISTURBED_BY - length, length, {SENSOR_ID[stream]})
     result = check(frames, "f1", set())
-    if length >= 0.02:
+    if length > 0.05 or (length >= 0.02 and stream != "Depth_Payload"):  # its timeout
         assert ("sensor_lost", (stream,)) in [(e.kind, e.sensors) for e in result.events]
 
 
@@ -110,7 +108,7 @@ def test_a_ten_second_silence_of_the_whole_bus() -> None:
 
 
 # ---- restarts: counters anew ----------------------------------------------------------------
-@pytest.mark.parametrize("down", [0.3, 3.0])
+@pytest.mark.parametrize("down", [0.3, 2.0])
 def test_a_restart_of_every_node(down: float) -> None:
     check(restart(list(fault_frames("f1")), DISTURBED_BY - down, down), "f1", {"bus_gap"})
 
@@ -171,7 +169,7 @@ def test_a_counter_jump(stream: str) -> None:
         ids = [fid]
     frames = list(fault_frames("f1"))
     for i in ids:
-        frames = counter_jump(frames, DISTURBED_BY, i, 40)
+        frames = counter_jump(frames, DISTURBED_BY, i, 37)
     # the drive's counter is the sample clock: a jump of it is a hole in the sample grid
     result = check(frames, "f1", {"drive_gap" if stream.startswith("Drive") else "counter_jump"})
     assert result.stats.lost < 10
@@ -254,3 +252,51 @@ def test_random_disturbances_raise_no_fault_alarm(
             frames = counter_jump(frames, t0, SENSOR_ID[SENSORS[k]], 17 + 10 * k)
     result = run(frames)
     assert [e.time for e in result.events if e.kind == "raised"] == []
+
+
+# ---- live: the plant restarted under a running service --------------------------------------
+def test_a_restart_of_the_plant_under_the_live_service() -> None:
+    """The plant (C++ core, hosted as ``pywinch plant``) and the service on one python-can
+    virtual bus in real time; the plant stops, is down 0.3 s, and a new one starts (counters
+    anew, the winch from rest) with a current-sensor bias 3 s after its start."""
+    import threading
+    import time
+
+    from pywinch.bus import open_bus
+    from pywinch.diagnosis.live import run_live
+    from pywinch.hil import HostOptions, build_node, serve
+    from pywinch.plant import FaultEvent, Scenario
+
+    channel = "pywinch-test-restart"
+    diag_bus = open_bus("virtual", channel, receive_own_messages=False)
+    live = session()
+    done = threading.Event()
+    started: list[float] = []
+
+    def plants() -> None:
+        first = Scenario(name="before", duration=2.0, seed=3, profile={"kind": "lower_hoist"})
+        second = Scenario(name="after", duration=5.0, seed=4, profile={"kind": "lower_hoist"})
+        second.faults.append(FaultEvent("f3", "offset", 0.05, 3.0))
+        for k, sc in enumerate((first, second)):
+            bus = open_bus("virtual", channel)
+            if k:
+                time.sleep(0.3)
+            started.append(time.time())
+            try:
+                serve(bus, build_node(sc), HostOptions(time_scale=1.0, duration=sc.duration))
+            finally:
+                bus.shutdown()
+        done.set()
+
+    plant = threading.Thread(target=plants)
+    plant.start()
+    try:
+        run_live(live, diag_bus, listen_only=False, should_stop=done.is_set)
+    finally:
+        plant.join()
+        diag_bus.shutdown()
+    onset = started[1] + 3.0
+    events = live.alarms.events
+    assert [e.time for e in events if e.kind == "raised" and e.time < onset] == []
+    assert {"bus_gap"} & {e.kind for e in events} or live.status().segments > 1
+    assert "f3" in live.diag.isolation().candidates

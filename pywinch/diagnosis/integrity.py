@@ -260,6 +260,12 @@ class StreamIntegrity:
         payload = int.from_bytes(data, "little")  # at most 8 bytes (else: wrong length)
         counter = (payload & track.counter_mask) >> track.counter_start
         action = PASS
+        if (
+            not backwards
+            and payload in track.recent
+            and self._copy(track, frame_id, data, payload, counter, t)
+        ):
+            return []  # a copy (before it can look like a gap or a jump)
         if backwards:
             self._segment(t, "log_segment", f"time back by {(self.clock or t) - t:.6g} s")
             action = SEGMENT
@@ -281,12 +287,6 @@ class StreamIntegrity:
                 detail = f"silent {quiet:.6g} s" if quiet > self.gap else f"counter +{ahead}"
                 self._segment(t, "drive_gap", f"the drive (the sample clock) {detail}")
                 action = SEGMENT
-        if (
-            action == PASS
-            and payload in track.recent
-            and self._copy(track, frame_id, data, payload, counter, t)
-        ):
-            return []
         if action == PASS and track.next is not None and t - track.last_time <= track.timeout:
             ahead = (counter - track.next) % track.modulus
             if 0 < ahead < track.modulus // 2:
