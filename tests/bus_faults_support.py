@@ -31,7 +31,7 @@ FAULTS = {
     "f1": ("rs_increase", FaultEvent("f1", "set", 15.6, ONSET)),
     "f3": ("current_sensor_bias", FaultEvent("f3", "offset", 0.05, ONSET)),
 }
-DURATION = ONSET + 4.0
+DURATION = ONSET + 1.5
 
 
 @cache

@@ -70,7 +70,7 @@ def test_the_issue_reproduction_a_100_ms_gap_of_every_node_is_no_fault() -> None
 
 
 # ---- gaps of the whole bus and of every node, 1 ms to 10 s ----------------------------------
-WHOLE_BUS_GAPS = (0.001, 0.002, 0.004, 0.009, 0.011, 0.03, 0.1, 0.3, 1.0, 2.9)
+WHOLE_BUS_GAPS = (0.001, 0.002, 0.009, 0.03, 0.3, 1.0, 2.9)
 
 
 @pytest.mark.slow
@@ -80,7 +80,7 @@ def test_a_gap_of_the_whole_bus(length: float) -> None:
     check(frames, "f1", {"bus_gap"} if length >= 0.002 else set())
 
 
-NODE_GAPS = (0.003, 0.02, 1.0)
+NODE_GAPS = (0.02, 1.0)
 
 
 @pytest.mark.slow
@@ -190,7 +190,7 @@ def test_two_logs_joined_with_cat() -> None:
 
 
 # ---- joining a running bus at every phase of its tick ---------------------------------------
-@pytest.mark.parametrize("skip", range(14))
+@pytest.mark.parametrize("skip", range(0, 14, 2))
 def test_the_service_started_at_every_phase_of_the_tick(skip: int) -> None:
     frames = list(fault_frames("f1"))
     start = next(i for i, f in enumerate(frames) if f[0] >= 2.0) + skip

@@ -231,7 +231,7 @@ class StreamIntegrity:
                 out += self._take(pt, pid, pdata, backwards=back)
                 clock = self.clock
             else:
-                self._drop_time(pt, f"{pt - clock:+.6g} s off the clock")
+                self._drop_time(clock, f"{pt - clock:+.6g} s off the clock")
         track = self.tracks.get(frame_id)
         if clock is not None and (t > clock + JUMP or t < clock - BACK):
             if track is None:
@@ -249,7 +249,7 @@ class StreamIntegrity:
         if self.pending is not None:
             pt = self.pending[0]
             self.pending = None
-            self._drop_time(pt, "unconfirmed at the end")
+            self._drop_time(self.clock if self.clock is not None else pt, "unconfirmed at the end")
 
     # ---- decisions -----------------------------------------------------------------------
     def _take(self, t: float, frame_id: int, data: bytes, backwards: bool) -> list[Admitted]:
