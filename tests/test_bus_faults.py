@@ -118,7 +118,7 @@ def test_a_restart_of_one_node(stream: str) -> None:
     fid = {SENSOR_ID[s] for s in SENSORS if s.startswith(stream.split("_")[0])}
     frames = restart(list(fault_frames("f1")), DISTURBED_BY - 0.3, 0.3, fid)
     # the drive's ticks are the samples: its restart is a hole in the sample grid
-    check(frames, "f1", {"drive_gap" if stream.startswith("Drive") else "sensor_lost"})
+    check(frames, "f1", {"tick_gap" if stream.startswith("Drive") else "sensor_lost"})
 
 
 # ---- timestamps --------------------------------------------------------------------------------
@@ -171,7 +171,7 @@ def test_a_counter_jump(stream: str) -> None:
     for i in ids:
         frames = counter_jump(frames, DISTURBED_BY, i, 37)
     # the drive's counter is the sample clock: a jump of it is a hole in the sample grid
-    result = check(frames, "f1", {"drive_gap" if stream.startswith("Drive") else "counter_jump"})
+    result = check(frames, "f1", {"tick_gap" if stream.startswith("Drive") else "counter_jump"})
     assert result.stats.lost < 10
 
 

@@ -79,7 +79,7 @@ class IntegrityEvent:
     """A discontinuity of the frames: when, what, which streams, and in words."""
 
     time: float
-    kind: str  # bus_gap, drive_gap, log_segment, time_jump, bad_timestamp, duplicates, counter_jump
+    kind: str  # bus_gap, tick_gap, log_segment, time_jump, bad_timestamp, duplicates, counter_jump
     streams: tuple[str, ...] = ()
     detail: str = ""
 
@@ -87,7 +87,7 @@ class IntegrityEvent:
 #: The kinds of event, for the counts and the timeline.
 KINDS = (
     "bus_gap",
-    "drive_gap",
+    "tick_gap",
     "log_segment",
     "time_jump",
     "bad_timestamp",
@@ -285,7 +285,7 @@ class StreamIntegrity:
             own = (t - track.last_time) / track.cycle  # its own silence, in frames
             if quiet > self.gap or (ahead < track.modulus // 2 and ahead > own + JITTER):
                 detail = f"silent {quiet:.6g} s" if quiet > self.gap else f"counter +{ahead}"
-                self._segment(t, "drive_gap", f"the drive (the sample clock) {detail}")
+                self._segment(t, "tick_gap", f"the drive (the sample clock) {detail}")
                 action = SEGMENT
         if action == PASS and track.next is not None and t - track.last_time <= track.timeout:
             ahead = (counter - track.next) % track.modulus
