@@ -9,9 +9,10 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
+from pywinch.diagnosis.assembly import DRIVE_GROUP
 from pywinch.diagnosis.replay import ReplayResult
 from pywinch.diagnosis.session import Frame
 from tests.bus_faults_support import (
@@ -36,6 +37,8 @@ from tests.bus_faults_support import (
     usual_delay,
 )
 from tests.diagnosis_support import run, session
+
+DRIVE_MEMBERS = DRIVE_GROUP
 
 #: Detection after a disturbance may take this much longer than undisturbed [s].
 SLACK = 0.25
@@ -175,6 +178,21 @@ def test_a_counter_jump(stream: str) -> None:
     assert result.stats.lost < 10
 
 
+@pytest.mark.parametrize("jump", [27, 37])
+@pytest.mark.parametrize("stream", DRIVE_MEMBERS)
+def test_a_counter_jump_of_one_drive_message_alone(stream: str, jump: int) -> None:
+    # The drive's three messages are one sample: a jump of one of them is a hole in the
+    # sample grid (tick_gap, every residual restarts), and the member is realigned to its
+    # siblings' ticks instead of being paired with frames `jump` ms later or lost for good.
+    # Jumps at rest (t = 1.5 s) make the member's payloads look like copies at first.
+    for t0 in (1.5, DISTURBED_BY):
+        frames = counter_jump(list(fault_frames("f1")), t0, SENSOR_ID[stream], jump)
+        result = check(frames, "f1", {"tick_gap"})
+        status = result.session.status()
+        assert status.suspended == frozenset() and status.lost_streams == ()
+        assert result.stats.invalid < 10
+
+
 def test_reordered_frames() -> None:
     check(reorder(list(fault_frames("f1")), DISTURBED_BY - 1.0, 1.0, 3), "f1", None)
 
@@ -232,6 +250,14 @@ def test_live_and_replay_agree_on_a_disturbed_log() -> None:
         min_size=1,
         max_size=4,
     )
+)
+@example(  # a jump of Drive_Voltages alone at rest: r33 raised before the fix
+    [
+        ("jump", 4.750733225700483, 0.36732244393470176, 2),
+        ("jump", 1.5, 0.20900033543271182, 1),
+        ("time", 7.646802619548468, 0.30229089907483825, 1),
+        ("reorder", 5.5864177668703165, 0.1070592574072418, 0),
+    ]
 )
 def test_random_disturbances_raise_no_fault_alarm(
     plan: list[tuple[str, float, float, int]],

@@ -67,6 +67,8 @@ JITTER = 2.0
 STALL = 0.25
 #: Copies after this long [s] without one are reported as a new ``duplicates`` event.
 COPIES_QUIET = 1.0
+#: Copies in a row, each following the one before, that are a counter jump after all.
+RUN = 3
 #: Frames per stream whose payloads are remembered to tell copies (2 s of a 1 ms stream).
 HISTORY = 2048
 
@@ -122,6 +124,14 @@ class _Track:
     timeout: float  # silence after which its counting starts afresh anyway
     next: int | None = None
     last_time: float = -math.inf
+    # the drive's members: subtracted from the counter after a jump of this member alone,
+    # so that it goes on counting with its siblings' ticks (0: none)
+    offset: int = 0
+    # a run of frames told copies in a row, each the one after the one before: the stream's
+    # next counter when it began (a frame taken in order ends it), its length, its next
+    run_from: int | None = None
+    run_len: int = 0
+    run_next: int = 0
     recent: dict[int, int] = field(default_factory=dict)  # payload -> copies in history
     order: list[int] = field(default_factory=list)  # history ring
     head: int = 0
@@ -142,9 +152,13 @@ class _Track:
         else:
             del recent[old]
 
-    def forget_counting(self) -> None:
-        """A segment boundary: the counter is followed afresh, copies told afresh."""
+    def forget_counting(self, keep_offset: bool = False) -> None:
+        """A segment boundary: the counter is followed afresh, copies told afresh (and the
+        realignment forgotten, unless the counters only jumped: a restart resets them all)."""
+        if not keep_offset:
+            self.offset = 0
         self.next = None
+        self.run_from = None
         self.last_time = -math.inf
         self.recent.clear()
         self.order.clear()
@@ -185,6 +199,9 @@ class StreamIntegrity:
         self.clock: float | None = None  # the latest timestamp taken
         self.last_sensor: float | None = None  # the latest sensor frame taken
         self.pending: tuple[float, int, bytes] | None = None
+        # a drive frame whose counter jumped, the first of its tick: held until the next
+        # drive frame tells whether the whole drive jumped or this member alone
+        self.held: tuple[float, int, bytes] | None = None
         self.events: list[IntegrityEvent] = []
         self.stats = IntegrityStats()
         self._dup_last: float | None = None  # clock at the last copy dropped
@@ -195,13 +212,14 @@ class StreamIntegrity:
         one before it) with their actions."""
         track = self.tracks.get(frame_id)
         last = self.last_sensor
-        if track is not None and self.pending is None and last is not None:
+        if track is not None and self.pending is None and self.held is None and last is not None:
             # The common case, decided first: a sensor frame in its counter's order, with
             # the bus going on (no gap, no jump): taken as it is.
             payload = int.from_bytes(data, "little")
             counter = (payload & track.counter_mask) >> track.counter_start
             if (
                 counter == track.next
+                and not track.offset
                 and last - BACK <= t <= last + self.gap
                 and t >= track.last_time - BACK
                 and t >= self.clock - BACK  # type: ignore[operator]  # set with last
@@ -216,10 +234,12 @@ class StreamIntegrity:
                 track.last_time = t
                 track.remember(payload)
                 return [(t, frame_id, data, PASS)]
+        out: list[Admitted] = []
+        if self.held is not None:
+            out += self._decide_held(track, frame_id, data, t)
         if not math.isfinite(t):
             self._drop_time(self.clock if self.clock is not None else 0.0, "not finite")
-            return []
-        out: list[Admitted] = []
+            return out
         clock = self.clock
         if self.pending is not None:
             pt, pid, pdata = self.pending
@@ -244,27 +264,77 @@ class StreamIntegrity:
         out += self._take(t, frame_id, data, backwards=False)
         return out
 
-    def flush(self) -> None:
-        """The end of a log: a frame still held cannot be confirmed; it is dropped."""
+    def flush(self) -> list[Admitted]:
+        """The end of a log: a frame still held for its timestamp cannot be confirmed; it is
+        dropped. A drive frame held for its siblings' word is taken as the whole drive's
+        jump. Returns the frames to assemble still."""
+        out = self._decide_held(None, -1, b"", math.nan) if self.held is not None else []
         if self.pending is not None:
             pt = self.pending[0]
             self.pending = None
             self._drop_time(self.clock if self.clock is not None else pt, "unconfirmed at the end")
+        return out
 
     # ---- decisions -----------------------------------------------------------------------
-    def _take(self, t: float, frame_id: int, data: bytes, backwards: bool) -> list[Admitted]:
+    def _decide_held(
+        self, track: _Track | None, frame_id: int, data: bytes, t: float
+    ) -> list[Admitted]:
+        """The held drive frame, decided by the frame after it: a sibling in its order says
+        the held member jumped alone; anything else, that the whole drive did."""
+        assert self.held is not None
+        ht, hid, hdata = self.held
+        self.held = None
+        alone = False
+        if track is not None and frame_id in self.clock_ids and frame_id != hid:
+            payload = int.from_bytes(data, "little")
+            counter = self._counter(track, payload)
+            alone = math.isfinite(t) and counter == track.next
+        return self._take(ht, hid, hdata, backwards=False, alone=alone)
+
+    @staticmethod
+    def _counter(track: _Track, payload: int) -> int:
+        counter = (payload & track.counter_mask) >> track.counter_start
+        return (counter - track.offset) % track.modulus if track.offset else counter
+
+    def _alone(self, track: _Track, expected: int) -> bool | None:
+        """Did this drive member's counter jump alone? True if a sibling already sent its
+        frame of this tick (``expected``) in order, None if none has yet (undecided)."""
+        siblings = [s for i, s in self.tracks.items() if i in self.clock_ids and s is not track]
+        if any(s.next == (expected + 1) % s.modulus for s in siblings):
+            return True
+        return None if any(s.next == expected for s in siblings) else False
+
+    def _take(
+        self, t: float, frame_id: int, data: bytes, backwards: bool, alone: bool | None = None
+    ) -> list[Admitted]:
         track = self.tracks.get(frame_id)
         if track is None:
             self.clock = t if self.clock is None or backwards else max(self.clock, t)
             return [(t, frame_id, data, PASS)]
         payload = int.from_bytes(data, "little")  # at most 8 bytes (else: wrong length)
-        counter = (payload & track.counter_mask) >> track.counter_start
+        counter = self._counter(track, payload)
+        if track.offset:  # realigned: the assembler sees the counter of its siblings' ticks
+            payload = (payload & ~track.counter_mask) | (counter << track.counter_start)
+            data = payload.to_bytes(len(data), "little")
         action = PASS
-        if (
+        run = track.run_from is not None and track.run_from == track.next
+        if alone is not None:
+            pass  # a drive frame held for its siblings' word: told no copy already
+        elif run and counter == track.run_next and track.run_len + 1 >= RUN:
+            # Frames told copies, each following the one before while the stream's own
+            # frame never came: not copies but the stream going on after a counter jump (a
+            # winch at rest repeats its payloads). The jump is handled as such below.
+            track.run_from = None
+        elif (
             not backwards
             and payload in track.recent
             and self._copy(track, frame_id, data, payload, counter, t)
         ):
+            if run and counter == track.run_next:
+                track.run_len += 1
+            else:
+                track.run_from, track.run_len = track.next, 1
+            track.run_next = (counter + 1) % track.modulus
             return []  # a copy (before it can look like a gap or a jump)
         if backwards:
             self._segment(t, "log_segment", f"time back by {(self.clock or t) - t:.6g} s")
@@ -283,10 +353,32 @@ class StreamIntegrity:
             quiet = t - self.last_clock
             ahead = (counter - track.next) % track.modulus
             own = (t - track.last_time) / track.cycle  # its own silence, in frames
-            if quiet > self.gap or (ahead < track.modulus // 2 and ahead > own + JITTER):
-                detail = f"silent {quiet:.6g} s" if quiet > self.gap else f"counter +{ahead}"
-                self._segment(t, "tick_gap", f"the drive (the sample clock) {detail}")
+            if quiet > self.gap:
+                self._segment(t, "tick_gap", f"the drive (the sample clock) silent {quiet:.6g} s")
                 action = SEGMENT
+            elif ahead < track.modulus // 2 and ahead > own + JITTER:
+                # The counter jumped. The drive's three messages are one sample: if this
+                # member jumped alone (its siblings go on), it is realigned to their ticks
+                # (its counter shifted back by the jump); either way the tick is a hole in
+                # the sample grid (its samples never exist, every residual restarts).
+                expected = (track.next + max(0, round(own) - 1)) % track.modulus
+                if alone is None:
+                    alone = self._alone(track, expected)
+                if alone is None:
+                    self.held = (t, frame_id, data)  # the first of its tick: ask the next
+                    return []
+                jump = (counter - expected) % track.modulus
+                if alone:
+                    detail = f"{track.name} counter +{jump} alone: realigned to its siblings"
+                else:
+                    detail = f"the drive (the sample clock) counter +{ahead}"
+                self._segment(t, "tick_gap", detail, keep_offsets=True)
+                action = SEGMENT
+                if alone:
+                    track.offset = (track.offset + jump) % track.modulus
+                    counter = expected
+                    payload = (payload & ~track.counter_mask) | (counter << track.counter_start)
+                    data = payload.to_bytes(len(data), "little")
         if action == PASS and track.next is not None and t - track.last_time <= track.timeout:
             ahead = (counter - track.next) % track.modulus
             if 0 < ahead < track.modulus // 2:
@@ -332,11 +424,11 @@ class StreamIntegrity:
         self._dup_last = now
         return True
 
-    def _segment(self, t: float, kind: str, detail: str) -> None:
+    def _segment(self, t: float, kind: str, detail: str, keep_offsets: bool = False) -> None:
         self._event(t, kind, (), detail)
         self.stats.segments += 1
         for track in self.tracks.values():
-            track.forget_counting()
+            track.forget_counting(keep_offsets)
         self.clock = t
         self.last_sensor = None
 

@@ -59,6 +59,7 @@ from pywinch.diagnosis.integrity import (
     PASS,
     RESTART,
     SEGMENT,
+    Admitted,
     IntegrityEvent,
     StreamIntegrity,
 )
@@ -213,8 +214,12 @@ class Diagnoser:
         integrity stage first, which may hold it, drop it, or start a new segment."""
         admitted = self.integrity.push(timestamp, frame_id, bytes(data))
         if len(admitted) == 1 and admitted[0][3] == PASS:  # the common case
-            self._push(admitted[0][0], frame_id, admitted[0][2])
+            self._push(admitted[0][0], admitted[0][1], admitted[0][2])
             return
+        self._admit(admitted)
+
+    def _admit(self, admitted: list[Admitted]) -> None:
+        """Frames the integrity stage hands on, with its actions for the assembler."""
         for t, fid, d, action in admitted:
             if action == SEGMENT:
                 self._new_segment()
@@ -275,7 +280,7 @@ class Diagnoser:
     def process(self, flush: bool = False) -> list[WindowResult]:
         """Run every completed sample through the pipeline; returns finished windows."""
         if flush:
-            self.integrity.flush()
+            self._admit(self.integrity.flush())
         block = self.assembler.pop(flush=flush)
         if block is None:
             return []
