@@ -1,8 +1,15 @@
-"""Bus access: every transport is a python-can ``BusABC``; frames are decoded with the DBC."""
+"""Bus access: every transport is a python-can ``BusABC``; frames are decoded with the DBC.
+
+On SocketCAN, :func:`open_bus` opens :class:`~pywinch.socketcan.DropCountingSocketcanBus`
+(python-can's bus, plus the receive-queue drops the kernel reports) and
+:func:`enlarge_receive_buffer` gives its socket a large receive queue. :class:`BusLink`
+(pywinch.link) keeps a service on a bus that fails and comes back.
+"""
 
 from __future__ import annotations
 
 import errno
+import socket
 from dataclasses import dataclass
 from typing import Any
 
@@ -11,7 +18,20 @@ from cantools.database.can import Database, Message
 
 from pywinch.errors import Error
 
-__all__ = ["BusError", "DecodedFrame", "decode_frame", "encode_frame", "open_bus"]
+__all__ = [
+    "RECEIVE_BUFFER_BYTES",
+    "BusError",
+    "DecodedFrame",
+    "decode_frame",
+    "encode_frame",
+    "enlarge_receive_buffer",
+    "open_bus",
+    "rx_dropped",
+]
+
+#: The receive queue :func:`enlarge_receive_buffer` asks for.
+RECEIVE_BUFFER_BYTES = 8 << 20
+_SO_RCVBUFFORCE = 33  # Linux; lets root exceed net.core.rmem_max
 
 
 class BusError(Error):
@@ -24,6 +44,10 @@ def open_bus(interface: str, channel: str | int, **config: Any) -> can.BusABC:
     ``config`` is passed to :class:`can.Bus` (``receive_own_messages``, ``fd``, ``bitrate``…).
     """
     try:
+        if interface == "socketcan":
+            from pywinch.socketcan import DropCountingSocketcanBus
+
+            return DropCountingSocketcanBus(channel=str(channel), **config)
         return can.Bus(interface=interface, channel=channel, **config)
     except can.CanInterfaceNotImplementedError as exc:
         raise BusError(f"interface '{interface}' is not available here: {exc}") from exc
@@ -38,6 +62,35 @@ def open_bus(interface: str, channel: str | int, **config: Any) -> can.BusABC:
         raise BusError(f"cannot open {interface} channel '{channel}': {exc}") from exc
     except (can.CanError, ValueError, TypeError) as exc:
         raise BusError(f"cannot open {interface} channel '{channel}': {exc}") from exc
+
+
+def enlarge_receive_buffer(bus: can.BusABC, size: int = RECEIVE_BUFFER_BYTES) -> int | None:
+    """Give a SocketCAN bus's socket a large receive queue; the size granted, or ``None``
+    (not a socket bus: python-can's virtual bus, udp_multicast…).
+
+    The default queue (about 200 KB, a few hundred frames) fills in tens of milliseconds on a
+    busy 1 Mbit/s bus whenever the reader stalls (disk, scheduler, a garbage collection); the
+    kernel then drops frames (counted by :func:`rx_dropped`). 8 MiB holds several seconds of
+    a full bus. Root may exceed ``net.core.rmem_max`` (SO_RCVBUFFORCE); others get at most
+    that.
+    """
+    sock = getattr(bus, "socket", None)
+    if not isinstance(sock, socket.socket):
+        return None
+    for option in (_SO_RCVBUFFORCE, socket.SO_RCVBUF):
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, option, size)
+            break
+        except OSError:
+            continue
+    return int(sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
+
+
+def rx_dropped(bus: can.BusABC) -> int | None:
+    """Frames the kernel dropped from ``bus``'s receive queue so far (it was full), or
+    ``None`` when the bus cannot tell (only :func:`open_bus`'s SocketCAN bus can)."""
+    value = getattr(bus, "rx_dropped", None)
+    return value if isinstance(value, int) else None
 
 
 @dataclass(frozen=True)
