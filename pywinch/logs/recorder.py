@@ -4,24 +4,27 @@ Unlike python-can's own ``can.logger``, which loses what its writer still buffer
 gets SIGTERM, :func:`record` ends its receive loop when asked to stop, then takes every
 frame still queued in the socket, and closes the writer properly; it flushes the file at
 least every 0.2 s while recording. The frame count at exit is what was written.
+
+The recording survives the bus (through a :class:`pywinch.link.BusLink`): an interface
+taken down or deleted is retried and reopened, and the recording goes on when frames come
+back; the outages and the frames the receive queue dropped are counted in the result.
 """
 
 from __future__ import annotations
 
 import math
-import socket
 import time
 from collections.abc import Callable
 from typing import Any
 
 import can
 
-__all__ = ["RecordResult", "enlarge_receive_buffer", "record"]
+from pywinch.link import BusLink, LinkStats
+
+__all__ = ["RecordResult", "record"]
 
 _FLUSH_INTERVAL_S = 0.2
 _BLF_CONTAINER_INTERVAL_S = 1.0
-_RECEIVE_BUFFER_BYTES = 8 << 20
-_SO_RCVBUFFORCE = 33  # Linux; lets root exceed net.core.rmem_max
 
 
 class RecordResult:
@@ -33,6 +36,7 @@ class RecordResult:
         self.started = time.monotonic()
         self.stopped_by: str | None = None
         self.failure: str | None = None
+        self.bus = LinkStats()  # outages, reopens, receive-queue drops
 
     @property
     def duration_s(self) -> float:
@@ -52,27 +56,8 @@ def _flush(writer: Any, binary_container: bool) -> None:
         file.flush()
 
 
-def enlarge_receive_buffer(bus: can.BusABC, size: int = _RECEIVE_BUFFER_BYTES) -> int | None:
-    """Give a SocketCAN bus's socket a large receive queue; the size granted, or ``None``.
-
-    The default queue (about 200 KB, a few hundred frames) fills in tens of milliseconds on a
-    busy 1 Mbit/s bus whenever the recorder stalls (disk, scheduler); the kernel then drops
-    frames silently. 8 MiB holds several seconds of a full bus.
-    """
-    sock = getattr(bus, "socket", None)
-    if not isinstance(sock, socket.socket):
-        return None
-    for option in (_SO_RCVBUFFORCE, socket.SO_RCVBUF):
-        try:
-            sock.setsockopt(socket.SOL_SOCKET, option, size)
-            break
-        except OSError:
-            continue
-    return int(sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF))
-
-
 def record(
-    bus: can.BusABC,
+    bus: can.BusABC | BusLink,
     writer: Any,
     should_stop: Callable[[], bool],
     duration_s: float | None = None,
@@ -84,6 +69,8 @@ def record(
     before the stop), then the writer is stopped (flushed, closed), whatever happened.
     """
     res = result if result is not None else RecordResult()
+    link = bus if isinstance(bus, BusLink) else BusLink(bus)
+    res.bus = link.stats
     deadline = res.started + duration_s if duration_s is not None else math.inf
     is_blf = isinstance(writer, can.BLFWriter)
     interval = _BLF_CONTAINER_INTERVAL_S if is_blf else _FLUSH_INTERVAL_S
@@ -102,7 +89,7 @@ def record(
                 if now >= deadline:
                     res.stopped_by = "duration"
                     break
-                msg = bus.recv(timeout=min(0.1, deadline - now))
+                msg = link.recv(min(0.1, deadline - now))
                 if msg is not None:
                     write(msg)
                 if time.monotonic() >= next_flush:
@@ -110,12 +97,10 @@ def record(
                     next_flush = time.monotonic() + interval
             # Drain what was received before the stop, not what keeps arriving after it.
             stop_wall = time.time()
-            while (msg := bus.recv(timeout=0.0)) is not None:
+            while (msg := link.recv(0.0)) is not None:
                 write(msg)
                 if msg.timestamp > stop_wall:
                     break
-        except can.CanError as exc:
-            res.failure = f"the bus failed: {exc}"
         except OSError as exc:  # disk full, file system gone
             res.failure = f"writing failed: {exc}"
     finally:
