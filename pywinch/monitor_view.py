@@ -33,6 +33,7 @@ from pywinch.dbc import SENSOR_MESSAGES
 from pywinch.diagnosis.decoder import decode_numbers
 from pywinch.diagnosis.live import run_live
 from pywinch.diagnosis.session import DiagnosisSession
+from pywinch.link import BusLink
 
 __all__ = [
     "REFRESH_S",
@@ -169,6 +170,8 @@ class MonitorState:
     gateway: str
     events: list[str] = field(default_factory=list)
     silent_for: float | None = None  # wall seconds since the last frame, if > 1 s
+    bus_trouble: str | None = None  # what is wrong with the bus now (pywinch.link)
+    frames_dropped: int = 0  # frames the receive queue dropped
 
 
 def _fmt_values(fmt: str, values: list[float | None], unit: str) -> str:
@@ -301,11 +304,13 @@ def snapshot(
         gateway=_gateway(counter),
         events=events,
         silent_for=silent,
+        bus_trouble=status.bus_trouble,
+        frames_dropped=status.frames_dropped,
     )
 
 
 def watch(
-    bus: can.BusABC,
+    bus: can.BusABC | BusLink,
     session: DiagnosisSession,
     counter: BusCounter,
     *,
@@ -453,6 +458,10 @@ def render(s: MonitorState) -> RenderableType:
     bus.append(f"{s.frames_per_s:,.0f} frames/s", style="bold")
     bus.append(f"  load ≈ {100 * s.load:.1f} % of {s.bitrate / 1e6:g} Mbit/s"
                f"  {s.frames:,} frames  invalid {s.invalid + s.wrong_length}")  # fmt: skip
+    if s.frames_dropped:
+        bus.append(f"  dropped {s.frames_dropped:,}", style="bold dark_orange")
+    if s.bus_trouble is not None:
+        bus.append(f"  BUS: {s.bus_trouble}", style="bold red")
     if s.silent_for is not None:
         bus.append(f"  SILENT {s.silent_for:.0f} s", style="bold red")
     lost = Text("lost ")

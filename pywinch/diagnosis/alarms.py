@@ -199,13 +199,13 @@ class AlarmManager:
         """GW_Status, the heartbeat (``status``: the snapshot, default taken now)."""
         st = status if status is not None else self.status()
         lost = st.lost_streams
-        state = GwState.degraded if lost else GwState.running
+        state = GwState.degraded if lost or st.bus_trouble is not None else GwState.running
         values: dict[str, int] = {
             Signal.gw_counter: self._status_counter,
             Signal.gw_state: state,
             Signal.gw_sensors_lost: sum(1 << i for i, n in enumerate(SENSOR_MESSAGES) if n in lost),
             Signal.gw_residuals_suspended: self._bits(st.suspended),
-            Signal.gw_frames_lost: min(st.frames_lost, 65535),
+            Signal.gw_frames_lost: min(st.frames_lost + st.frames_dropped, 65535),
             Signal.gw_frames_invalid: min(st.frames_invalid, 65535),
         }
         self._status_counter = (self._status_counter + 1) % 16

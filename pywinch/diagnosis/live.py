@@ -7,6 +7,14 @@ with their hooks. One frame at a time, as it arrives: the frame is pushed (if
 frames due sent (unless listen-only). When nothing usable arrived for a moment, the
 session's clock runs on (:meth:`~pywinch.diagnosis.session.DiagnosisSession.idle`), so a
 silent sensor counts as lost.
+
+The loop survives the bus: it reads and writes through a :class:`pywinch.link.BusLink`
+(interface down, deleted, bus-off, ENOBUFS, receive-queue drops: retried, reopened,
+reported once per change). While the bus is in trouble, GW_Status says ``degraded``
+(:meth:`~pywinch.diagnosis.session.DiagnosisSession.bus_condition`); the gap of an outage
+or of dropped frames is handed to the session
+(:meth:`~pywinch.diagnosis.session.DiagnosisSession.bus_gap`) before the frame after it:
+its samples are LOST, the diagnosis restarts after it, and it is never a fault.
 """
 
 from __future__ import annotations
@@ -20,6 +28,7 @@ import can
 
 from pywinch.diagnosis.alarms import AlarmEvent
 from pywinch.diagnosis.session import DiagnosisSession
+from pywinch.link import BusLink
 
 __all__ = ["RECV_TIMEOUT_S", "run_live", "settle_heap", "usable"]
 
@@ -37,7 +46,11 @@ def usable(msg: can.Message) -> bool:
 
 
 def settle_heap() -> None:
-    """Collect once and freeze what start-up built before the receive loop.
+    """Collect once and freeze what start-up built, before the bus is opened.
+
+    Call it before opening the bus: a frame queued in the socket while the collection runs
+    waits for it (or is dropped when the queue is small); :func:`run_live` calls it only if
+    nothing is frozen yet.
 
     The modules, the DBC, the design and the filters are some 80,000 long-lived objects; a
     full garbage collection walks all of them (10-25 ms measured), which a 2 ms deadline
@@ -50,7 +63,7 @@ def settle_heap() -> None:
 
 def run_live(
     session: DiagnosisSession,
-    bus: can.BusABC,
+    bus: can.BusABC | BusLink,
     *,
     listen_only: bool,
     duration: float | None = None,
@@ -67,9 +80,12 @@ def run_live(
     ``on_event`` every alarm event as it happens; ``on_period`` is called every ``period``
     wall-clock seconds (the first after one period), after the frame at hand is handled.
     ``listen_only``: the gateway frames are made (the session's state is the same) but
-    never sent.
+    never sent. ``bus``: a python-can bus, or a :class:`~pywinch.link.BusLink` that can
+    reopen it and reports the bus's changes (a bare bus is wrapped in one that cannot).
     """
-    settle_heap()
+    if gc.get_freeze_count() == 0:
+        settle_heap()
+    link = bus if isinstance(bus, BusLink) else BusLink(bus)
     n = 0
     started = time.monotonic()
     t_end = None if duration is None else started + duration
@@ -79,7 +95,10 @@ def run_live(
             break
         if t_end is not None and time.monotonic() >= t_end:
             break
-        msg = bus.recv(timeout=RECV_TIMEOUT_S)
+        msg = link.recv(RECV_TIMEOUT_S)
+        trouble = link.trouble
+        if trouble != session.diag.bus_trouble:
+            session.bus_condition(trouble)
         if msg is None:
             now = time.time()
             session.idle()
@@ -88,6 +107,11 @@ def run_live(
             if on_frame is not None:
                 on_frame(msg)
             if usable(msg):
+                gap = link.take_gap()
+                if gap is not None:
+                    for ev in session.bus_gap(gap.start, gap.end, gap.dropped):
+                        if on_event is not None:
+                            on_event(ev)
                 n += 1
                 for ev in session.push(msg.timestamp, msg.arbitration_id, bytes(msg.data)):
                     if on_event is not None:
@@ -100,7 +124,7 @@ def run_live(
                 on_event(ev)
         for frame in session.due(max(now, session.now)):
             if not listen_only:
-                bus.send(
+                link.send(
                     can.Message(
                         arbitration_id=frame.frame_id, data=frame.data, is_extended_id=False
                     )

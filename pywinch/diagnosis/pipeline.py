@@ -94,6 +94,10 @@ class DiagnosisStatus:
     thresholds: Mapping[str, float] = field(default_factory=dict)
     isolation: Isolation = field(default=_NO_FAULT)  # of the fired residuals
     detections: int = 0  # detection events since the start
+    bus_trouble: str | None = None  # live: what is wrong with the bus now (None: nothing)
+    frames_dropped: int = 0  # live: frames the receive queue dropped (SO_RXQ_OVFL)
+    bus_gaps: int = 0  # live: outages and drops after which every filter restarted
+    gap_samples: int = 0  # live: drive samples that fell into those gaps (LOST)
 
     def residual_state(self, residual: str) -> str:
         """``n/a`` (not computed), ``suspended``, ``warm-up`` or ``running``."""
@@ -160,6 +164,11 @@ class Diagnoser:
         self.isolations: list[IsolationEvent] = []
         self.injections: list[tuple[float, dict[str, float | str]]] = []
         self._taken = (0, 0)  # isolation and sensor events handed out by take_events
+        # the bus's condition, as the live loop reports it (pywinch.link.BusLink)
+        self.bus_trouble: str | None = None
+        self.frames_dropped = 0
+        self.bus_gaps = 0
+        self.gap_samples = 0
         status = (
             db.get_message_by_name(Message.DRIVE_STATUS) if _has(db, Message.DRIVE_STATUS) else None
         )
@@ -284,6 +293,15 @@ class Diagnoser:
         self._taken = (len(self.isolations), len(sensor))
         return self.isolations[seen_iso:], sensor[seen_sensor:]
 
+    def bus_gap(self, samples: int) -> None:
+        """The bus delivered nothing for ``samples`` drive samples (an outage, or frames the
+        receive queue dropped) before the next frame pushed: those samples are LOST, every
+        filter and CUSUM restarts with its warm-up at the first sample after the gap (the
+        caller has run the samples before it), so the jump across it is never a fault."""
+        self.bus_gaps += 1
+        self.gap_samples += samples
+        self.residual_stage.restart_all()
+
     def isolation(self) -> Isolation:
         """Isolation of the residuals fired so far."""
         return self.isolator.current
@@ -328,6 +346,10 @@ class Diagnoser:
             thresholds=self._thresholds,
             isolation=self.isolator.current,
             detections=len(self.detections),
+            bus_trouble=self.bus_trouble,
+            frames_dropped=self.frames_dropped,
+            bus_gaps=self.bus_gaps,
+            gap_samples=self.gap_samples,
         )
 
     # ---- the stages' state under the names it had before the split ------------------------

@@ -458,6 +458,12 @@ class ResidualStage:
         self._last: dict[str, float] = {}  # last sample of the previous run
         self._mass_events: list[tuple[int, float]] = []  # (first sample index, payload mass)
         self._mass_users = [r for r in self.names if "z_pl" in GENERATORS[r].measurements]
+        self._restart_all = False
+
+    def restart_all(self) -> None:
+        """Restart every residual's filters (and CUSUM) at the next sample run: the samples
+        before it are not continuous with it (a bus outage lies between)."""
+        self._restart_all = True
 
     def settling_time(self, residual: str) -> float:
         """Seconds a residual's filters take to settle after a restart: a triple pole's
@@ -498,7 +504,13 @@ class ResidualStage:
         lost = quality.lost
         newly = frozenset(r for r in self.names if self.streams_of[r] & lost)
         resumed = self.suspended - newly
-        if resumed:  # measurements back: restart filters
+        if self._restart_all:  # after a bus outage: every filter starts again
+            self._restart_all = False
+            self._last = {}
+            self.bank.reset()
+            resumed = frozenset(r for r in self.names if r not in newly)
+            restarted = restarted | frozenset(self.names)
+        elif resumed:  # measurements back: restart filters
             self.bank.reset(sorted(resumed))
         self.suspended = newly
         active = [r for r in self.names if r not in newly]

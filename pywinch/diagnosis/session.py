@@ -112,6 +112,26 @@ class DiagnosisSession:
         nodes silent since then count as lost in the status (GW_Status, the monitor)."""
         self.diag.assembler.advance(self.now + (time.monotonic() - self.heard_at))
 
+    def bus_gap(self, start: float, end: float, dropped: int = 0) -> list[AlarmEvent]:
+        """Live: the bus delivered nothing from ``start`` to ``end`` (the frames' timestamps
+        of the last frame before and the first after an outage), or its receive queue
+        dropped ``dropped`` frames between them. Call it before pushing the frame at
+        ``end``. The samples of the gap are LOST and the diagnosis restarts after it (the
+        filters and CUSUMs warm up again): a bus outage is never a fault. A gap shorter
+        than two drive ticks without drops changes nothing (frames' normal spacing)."""
+        self.diag.frames_dropped += dropped
+        ticks = (end - start) * self.time_scale / self.diag.dt
+        if dropped == 0 and ticks < 2.0:
+            return []
+        _, events = self.step()  # the samples before the gap run as they were
+        self.diag.bus_gap(max(0, round(ticks) - 1))
+        return events
+
+    def bus_condition(self, trouble: str | None) -> None:
+        """Live: what is wrong with the bus now (``None``: nothing); GW_Status shows
+        ``degraded`` while it is not ``None``."""
+        self.diag.bus_trouble = trouble
+
     def due(self, now: float | None = None) -> list[OutFrame]:
         """Gateway frames due now (the caller sends them, unless listen-only)."""
         t = self.now if now is None else now
