@@ -4,6 +4,10 @@ Reads the winch's sensor frames with python-can (any interface; SocketCAN in the
 runs residuals, CUSUM and isolation, and sends GW_Alarm (while an alarm is active) and
 GW_Status (heartbeat) frames. ``--listen-only`` sends nothing at all: use it for a first
 connection to a real drive's bus. GW_Ack frames on the bus acknowledge latched alarms.
+The service survives the bus: an interface taken down or deleted, bus-off, a full transmit
+queue (ENOBUFS) or receive-queue overflows are retried (the interface reopened) and
+reported on stderr, one line per change; GW_Status says degraded meanwhile, and the
+samples of an outage are lost, never a fault.
 ``--coverage`` prints, for the measurements configured, which residuals can be computed
 and which faults are then detectable and isolable, and exits.
 """
@@ -13,15 +17,17 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import time
 from types import FrameType
 
-from pywinch.bus import BusError, open_bus
+from pywinch.bus import BusError
 from pywinch.cli._common import CliError, print_json_record
 from pywinch.cli._diagnosis import add_design_arguments
 from pywinch.contract import Message
 from pywinch.diagnosis.alarms import AlarmEvent
 from pywinch.diagnosis.config import build_session, coverage
-from pywinch.diagnosis.live import run_live
+from pywinch.diagnosis.live import run_live, settle_heap
+from pywinch.link import describe, open_link
 
 __all__ = ["add_parser", "run"]
 
@@ -109,10 +115,19 @@ def run(args: argparse.Namespace) -> int:
     def handler(signum: int, frame: FrameType | None) -> None:
         stop["flag"] = True
 
+    def report(line: str) -> None:
+        stamp = time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime())
+        print(f"pywinch diagnose: {stamp}Z {line}", file=sys.stderr, flush=True)
+        if args.json:
+            print_json_record({"type": "bus", "time": time.time(), "message": line})
+            sys.stdout.flush()
+
+    settle_heap()  # before the bus is opened: no frame waits in the socket for it
     old = signal.signal(signal.SIGTERM, handler)
     try:
-        bus = open_bus(args.interface, args.channel)
+        bus = open_link(args.interface, args.channel, report=report)
     except BusError as exc:
+        signal.signal(signal.SIGTERM, old)
         raise CliError(str(exc)) from None
     mode = "listen-only" if args.listen_only else f"sending {Message.GW_ALARM}/{Message.GW_STATUS}"
     print(
@@ -142,10 +157,40 @@ def run(args: argparse.Namespace) -> int:
         if args.listen_only
         else f"sent {sum(session.sent_count.values())} frames"
     )
+    status = session.status()
+    trouble = describe(bus.stats)
+    gaps = (
+        f"; bus gaps {status.bus_gaps} ({status.gap_samples} samples lost)"
+        if status.bus_gaps
+        else ""
+    )
     print(
         f"received {n} frames, {st.samples} samples; lost {st.lost}, invalid {st.invalid}; "
         f"{sent}; state {iso.outcome_name} "
-        f"{', '.join(iso.candidates)}",
+        f"{', '.join(iso.candidates)}".rstrip()
+        + (f"; bus: {trouble}" if trouble else "")
+        + gaps,
         file=sys.stderr,
     )
+    if args.json:
+        s = bus.stats
+        print_json_record(
+            {
+                "type": "summary",
+                "frames": n,
+                "samples": st.samples,
+                "lost": st.lost,
+                "invalid": st.invalid,
+                "state": iso.outcome_name,
+                "candidates": list(iso.candidates),
+                "bus_outages": s.outages,
+                "bus_outage_s": s.outage_s,
+                "bus_reopened": s.reopened,
+                "bus_off": s.bus_off,
+                "frames_not_sent": s.send_failed,
+                "frames_dropped": s.rx_dropped,
+                "bus_gaps": status.bus_gaps,
+                "gap_samples": status.gap_samples,
+            }
+        )
     return 0

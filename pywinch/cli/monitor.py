@@ -27,10 +27,12 @@ from types import FrameType
 from rich.console import Console
 from rich.live import Live
 
-from pywinch.bus import BusError, open_bus
+from pywinch.bus import BusError
 from pywinch.cli._common import CliError
 from pywinch.cli._diagnosis import add_design_arguments
 from pywinch.diagnosis.config import build_session
+from pywinch.diagnosis.live import settle_heap
+from pywinch.link import describe, open_link
 from pywinch.monitor_view import (
     BusCounter,
     MonitorState,
@@ -79,8 +81,11 @@ def run(args: argparse.Namespace) -> int:
         raise CliError("--bitrate must be > 0")
     session, _ = build_session(args)
     fault_descriptions()  # load now, not in the first refresh
+    settle_heap()  # before the bus is opened: no frame waits in the socket for it
     try:
-        bus = open_bus(args.interface, args.channel)
+        # the bus's changes are on the dashboard (BUS: …) and in the summary, not printed
+        # over the screen
+        bus = open_link(args.interface, args.channel)
     except BusError as exc:
         raise CliError(str(exc)) from None
     counter = BusCounter(session.db)
@@ -120,7 +125,8 @@ def run(args: argparse.Namespace) -> int:
         console.print(render(last))
     st = session.diag.assembler.stats
     iso = session.diag.isolation()
+    trouble = describe(bus.stats)
     print(f"pywinch monitor: {counter.total} frames, {st.samples} samples; lost {st.lost}, "
-          f"invalid {st.invalid}; state {iso.outcome_name} {', '.join(iso.candidates)}".rstrip(),
-          file=sys.stderr)  # fmt: skip
+          f"invalid {st.invalid}; state {iso.outcome_name} {', '.join(iso.candidates)}".rstrip()
+          + (f"; bus: {trouble}" if trouble else ""), file=sys.stderr)  # fmt: skip
     return 0

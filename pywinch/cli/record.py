@@ -16,13 +16,15 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import time
 from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from pywinch.bus import open_bus
+from pywinch.bus import BusError
 from pywinch.cli._common import CliError
-from pywinch.logs.recorder import enlarge_receive_buffer, record
+from pywinch.link import describe, open_link
+from pywinch.logs.recorder import record
 from pywinch.logs.writer import LOG_SUFFIXES, open_writer
 
 __all__ = ["add_parser", "run"]
@@ -71,9 +73,17 @@ def run(args: argparse.Namespace) -> int:
 
     handled = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
     previous = {s: signal.signal(s, on_signal) for s in handled}
+
+    def report(line: str) -> None:
+        stamp = time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime())
+        print(f"pywinch record: {stamp}Z {line}", file=sys.stderr, flush=True)
+
     try:
-        with open_bus(args.interface, args.channel, **config) as bus:
-            enlarge_receive_buffer(bus)
+        try:
+            link = open_link(args.interface, args.channel, report=report, **config)
+        except BusError as exc:
+            raise CliError(str(exc)) from None
+        try:
             try:
                 writer = open_writer(out)
             except OSError as exc:
@@ -84,13 +94,17 @@ def run(args: argparse.Namespace) -> int:
                 file=sys.stderr,
                 flush=True,
             )
-            result = record(bus, writer, lambda: bool(stop_signal), args.duration)
+            result = record(link, writer, lambda: bool(stop_signal), args.duration)
+        finally:
+            link.shutdown()
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
     if stop_signal:
         result.stopped_by = stop_signal[0]
     errors = f" ({result.error_frames} error frames)" if result.error_frames else ""
+    trouble = describe(result.bus)
+    errors += f"; bus: {trouble}" if trouble else ""
     why = f", stopped by {result.stopped_by}" if result.stopped_by else ""
     print(
         f"pywinch record: {result.frames} frames{errors} written to {out} "
