@@ -18,6 +18,7 @@ import pytest
 
 from pywinch.bus import enlarge_receive_buffer, open_bus, rx_dropped
 from pywinch.dbc import default_dbc
+from pywinch.diagnosis.decoder import decode_numbers
 from pywinch.diagnosis.design import load_calibration, load_design
 from pywinch.diagnosis.live import run_live
 from pywinch.diagnosis.model import nominal_model
@@ -142,7 +143,7 @@ def test_bus_off_is_reported_degraded_and_the_gap_after_it_is_lost(bias_log: Pat
     db = default_dbc()
     status = db.get_message_by_name("GW_Status")
     states = [
-        status.decode(bytes(m.data), decode_choices=False)["gw_state"]
+        decode_numbers(status, bytes(m.data))["gw_state"]
         for m in seen
         if m.arbitration_id == status.frame_id
     ]
