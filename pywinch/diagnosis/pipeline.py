@@ -117,6 +117,10 @@ class DiagnosisStatus:
     frames_dropped: int = 0
     segments: int = 1
     degraded: bool = False
+    bus_trouble: str | None = None  # live: what is wrong with the bus now (None: nothing)
+    rx_dropped: int = 0  # live: frames the receive queue dropped (SO_RXQ_OVFL)
+    bus_gaps: int = 0  # live: outages and drops after which every filter restarted
+    gap_samples: int = 0  # live: drive samples that fell into those gaps (LOST)
 
     def residual_state(self, residual: str) -> str:
         """``n/a`` (not computed), ``suspended``, ``warm-up`` or ``running``."""
@@ -197,6 +201,11 @@ class Diagnoser:
         self.injections: list[tuple[float, dict[str, float | str]]] = []
         self._taken = (0, 0)  # isolation and sensor events handed out by take_events
         self._integrity_taken = 0
+        # the bus's condition, as the live loop reports it (pywinch.link.BusLink)
+        self.bus_trouble: str | None = None
+        self.rx_dropped = 0
+        self.bus_gaps = 0
+        self.gap_samples = 0
         status = (
             db.get_message_by_name(Message.DRIVE_STATUS) if _has(db, Message.DRIVE_STATUS) else None
         )
@@ -392,6 +401,15 @@ class Diagnoser:
         self._taken = (len(self.isolations), len(sensor))
         return self.isolations[seen_iso:], sensor[seen_sensor:]
 
+    def bus_gap(self, samples: int) -> None:
+        """The bus delivered nothing for ``samples`` drive samples (an outage, or frames the
+        receive queue dropped) before the next frame pushed: those samples are LOST, every
+        filter and CUSUM restarts with its warm-up at the first sample after the gap (the
+        caller has run the samples before it), so the jump across it is never a fault."""
+        self.bus_gaps += 1
+        self.gap_samples += samples
+        self.residual_stage.restart_all()
+
     def isolation(self) -> Isolation:
         """Isolation of the residuals fired so far."""
         return self.isolator.current
@@ -440,6 +458,10 @@ class Diagnoser:
             frames_dropped=self.integrity.stats.dropped,
             segments=self.integrity.stats.segments,
             degraded=self._degraded(asm.now, det),
+            bus_trouble=self.bus_trouble,
+            rx_dropped=self.rx_dropped,
+            bus_gaps=self.bus_gaps,
+            gap_samples=self.gap_samples,
         )
 
     def _degraded(self, now: float, det: DetectionStage) -> bool:
