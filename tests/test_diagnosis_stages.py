@@ -28,7 +28,7 @@ from pywinch.diagnosis.assembly import (
 from pywinch.diagnosis.decoder import MeasurementDecoder, MessageDecoder
 from pywinch.diagnosis.design import load_calibration, load_design
 from pywinch.diagnosis.detection import DetectionEvent, DetectionStage
-from pywinch.diagnosis.isolation import ISOLATED, IsolationStage, isolate
+from pywinch.diagnosis.isolation import ISOLATED, IsolationStage, structural_isolation
 from pywinch.diagnosis.model import nominal_model
 from pywinch.diagnosis.pipeline import DiagnosisStatus
 from pywinch.diagnosis.residuals import GENERATORS, ResidualBlock, ResidualStage
@@ -226,17 +226,21 @@ def test_isolation_of_detection_events_as_the_pipeline_alarms_them() -> None:
     result = run(plant_frames(_f1_scenario()))
     diag = result.session.diag
     assert diag.detections
-    stage = IsolationStage(DESIGN.signatures, DESIGN.faults)
-    events = stage.update(diag.detections)
     alarms = [e for e in result.events if e.kind in ("raised", "updated")]
-    assert [e.isolation for e in events] == [a.isolation for a in alarms]
-    assert [e.time for e in events] == [a.time for a in alarms]
-    assert stage.current.outcome == ISOLATED and stage.current.candidates == ("f1",)
+    # every isolation event is alarmed, at its time: the detections' and the ranking's
+    assert [e.isolation for e in diag.isolations] == [a.isolation for a in alarms]
+    assert [e.time for e in diag.isolations] == [a.time for a in alarms]
+    # a stage with the pipeline's ranking gives the detections' isolations again
+    stage = IsolationStage(DESIGN.signatures, DESIGN.faults, diag.isolator.ranker)
+    events = stage.update(diag.detections)
+    at_detections = [e for e in diag.isolations if e.detection is not None]
+    assert [e.isolation for e in events] == [e.isolation for e in at_detections]
     assert all(e.detection is d for e, d in zip(events, diag.detections, strict=True))
+    assert diag.isolation().outcome == ISOLATED and diag.isolation().candidates == ("f1",)
     # a fired set no single fault explains
     two = DetectionEvent(9.0, "r7", 20.0, frozenset({"r7", "r38"}))
     (ev,) = stage.update([two])
-    assert ev.isolation == isolate({"r7", "r38"}, DESIGN.signatures, DESIGN.faults)
+    assert ev.isolation == structural_isolation({"r7", "r38"}, DESIGN.signatures, DESIGN.faults)
     assert ev.isolation.outcome_name == "unexplained"
     stage.acknowledge()
     assert stage.current.outcome_name == "no_fault"

@@ -70,12 +70,15 @@ def _print_event(ev: AlarmEvent, as_json: bool, faults: tuple[str, ...]) -> None
                 "candidates": list(ev.isolation.candidates),
                 "candidate_mask": ev.isolation.mask(faults),
                 "sensors": list(ev.sensors),
+                **ev.isolation.ranking_record(),
             }
         )
         sys.stdout.flush()  # a live event, for whoever reads the pipe now
     else:
         what = ", ".join(ev.isolation.candidates) or "-"
         sensors = f" sensors {', '.join(ev.sensors)}" if ev.sensors else ""
+        if ev.isolation.leading is not None:
+            sensors += f" {ev.isolation.ranking_text()}"
         print(
             f"{ev.time:.3f} {ev.kind}: residuals {','.join(ev.residuals) or '-'} "
             f"{ev.isolation.outcome_name} candidates {what}{sensors}",

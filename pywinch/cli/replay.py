@@ -54,6 +54,7 @@ def _event_record(ev: AlarmEvent, faults: tuple[str, ...]) -> dict[str, Any]:
         "candidates": list(ev.isolation.candidates),
         "candidate_mask": ev.isolation.mask(faults),
         "sensors": list(ev.sensors),
+        **ev.isolation.ranking_record(),
     }
 
 
@@ -135,6 +136,8 @@ def run(args: argparse.Namespace) -> int:
     for ev in result.events:
         what = ", ".join(ev.isolation.candidates) or "-"
         extra = f"  sensors {', '.join(ev.sensors)}" if ev.sensors else ""
+        if ev.isolation.leading is not None:
+            extra += f"  {ev.isolation.ranking_text()}"
         out.write(
             f"  {rel(ev.time):9.3f} s  {ev.kind:<15} "
             f"residuals {','.join(ev.residuals) or '-':<18} "

@@ -18,7 +18,7 @@ residual generators (residuals.py) through these filters, block by block.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -80,9 +80,14 @@ class FilterBank:
         self.filter = filt
         self._state: dict[tuple[str, int], FloatArray] = {}
 
-    def reset(self) -> None:
-        """Forget the filter states (after a gap): the next block starts at rest."""
-        self._state.clear()
+    def reset(self, names: Collection[str] | None = None) -> None:
+        """Forget the filter states of the signals ``names`` (default all), e.g. after a
+        gap: their next block starts at rest."""
+        if names is None:
+            self._state.clear()
+        else:
+            drop = set(names)
+            self._state = {k: v for k, v in self._state.items() if k[0] not in drop}
 
     def apply(self, name: str, order: int, u: FloatArray) -> FloatArray:
         """s^order F(s) applied to the block ``u`` of signal ``name``."""

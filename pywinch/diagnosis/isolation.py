@@ -3,17 +3,20 @@
 The fault signature matrix (FSM) says which residual each fault can move (rows residuals,
 columns faults f1..f15). Once residuals have fired, a fault is a candidate if every fired
 residual is sensitive to it (no exoneration: a residual that has not fired yet does not
-clear a fault, since residuals respond with different delays and magnitudes). Among the
-candidates, those whose whole signature has fired are named first: a candidate that needs
-further residuals to fire explains the fired set less well. The outcome is ``isolated``
-(one such fault), ``fault_group`` (several the structure cannot tell apart with what has
-fired), or ``unexplained`` (no single fault explains the fired set: several faults at
-once, or something outside the fault model).
+clear a fault, since residuals respond with different delays and magnitudes). The
+structure prefers none of them (``structural_isolation``); the quantitative ranking
+(ranking.py) keeps those that explain the residual vector and rejects the others at a
+stated level, and is the live isolation once it has evidence. The outcome is ``isolated``
+(one candidate left), ``fault_group`` (several), or ``unexplained`` (no single fault
+explains the fired set: several faults at once, or something outside the fault model).
+The binary rule that named the candidates whose whole signature has fired first
+(``isolate_structural``) is kept for ``--coverage`` only: it turns an honest group into a
+wrong single answer when the true fault's other residuals are merely slower.
 
 The bearing features (features.py) then speak where the structure cannot: a candidate
 defect, unbalance or probe bias of a bearing that the features *reject* (its time
 signature contradicts the residual pair's) is removed from the set (``refine``); the
-structural candidates stay the base, so a rejection that later windows no longer support
+ranked (or structural) candidates stay the base, so a rejection that later windows no longer support
 gives the fault back. Features never add a candidate.
 
 ``IsolationStage`` is the pipeline's isolation stage: detection events (detection.py) in,
@@ -22,20 +25,31 @@ isolation events out.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+import math
+from collections.abc import Callable, Iterable, Mapping
 from collections.abc import Set as AbstractSet
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 from pywinch.contract import AlarmIsolation
 from pywinch.diagnosis.detection import DetectionEvent
+from pywinch.diagnosis.estimation import Estimate
+from pywinch.diagnosis.ranking import Ranking
+
+# The quantitative ranking the stage asks: (structural candidates, first detection, now)
+# → the ranking on the evidence since the change up to now and the leading candidate's
+# size estimate; None without evidence.
+Ranker = Callable[[tuple[str, ...], float, float], tuple[Ranking, Estimate | None] | None]
 
 __all__ = [
     "Isolation",
     "IsolationEvent",
     "IsolationStage",
-    "isolate",
+    "Ranker",
     "isolate_structural",
+    "ranked_isolation",
     "structural_candidates",
+    "structural_isolation",
 ]
 
 # The outcome codes and names are the DBC's alarm_isolation table (pywinch.contract).
@@ -54,6 +68,40 @@ class Isolation:
     outcome: int
     candidates: tuple[str, ...]
     complete: tuple[str, ...]  # candidates whose every sensitive residual has fired
+    # from the quantitative ranking (None without one); not part of the isolation's
+    # identity: a new estimate alone is no new isolation
+    leading: str | None = field(default=None, compare=False)
+    confidence: float | None = field(default=None, compare=False)  # the leading's
+    estimate: Estimate | None = field(default=None, compare=False)  # the leading's size
+
+    def ranking_record(self) -> dict[str, Any]:
+        """The ranking's part of a JSON alarm record: ``leading``, ``confidence`` and
+        ``estimate`` {value, sigma2 (two sigma), unit, trend (per minute)} or None."""
+        est = self.estimate
+        estimate: dict[str, Any] | None = None
+        if est is not None and est.estimated and math.isfinite(est.value):
+            estimate = {
+                "fault": est.fault,
+                "quantity": est.quantity,
+                "value": est.value,
+                "sigma2": est.two_sigma,
+                "unit": est.unit,
+                "trend": est.trend_per_min,
+                "trend_sigma2": est.trend_two_sigma,
+                "absolute": est.absolute,
+                "absolute_unit": est.absolute_unit if est.absolute is not None else None,
+            }
+        return {"leading": self.leading, "confidence": self.confidence, "estimate": estimate}
+
+    def ranking_text(self) -> str:
+        """The ranking for the timeline ("" without one), e.g. ``leading f1 (p 0.99),
+        f1: ΔR_s 10.4 ± 0.1 Ω (now 15.6 Ω)``."""
+        if self.leading is None:
+            return ""
+        s = f"leading {self.leading} (p {self.confidence:.2f})"
+        if self.estimate is not None and self.estimate.estimated:
+            s += f", {self.estimate.text()}"
+        return s
 
     @property
     def outcome_name(self) -> str:
@@ -65,10 +113,13 @@ class Isolation:
         return sum(1 << (int(f[1:]) - 1) for f in self.candidates if f in faults)
 
 
-def isolate(
+def isolate_structural(
     fired: AbstractSet[str], signatures: Mapping[str, frozenset[str]], faults: tuple[str, ...]
 ) -> Isolation:
-    """Candidates for the fired residuals; ``signatures`` maps a residual to its faults."""
+    """The binary rule (what ``--coverage`` reports as the structure's isolability): the
+    structural candidates, those whose whole signature has fired named first. Not the live
+    isolation: preferring a complete signature turns an honest group into a wrong single
+    answer when the true fault's other residuals are merely slower or less sensitive."""
     if not fired:
         return Isolation(NO_FAULT, (), ())
     candidates = [f for f in faults if all(f in signatures[r] for r in fired)]
@@ -79,8 +130,6 @@ def isolate(
         return Isolation(UNEXPLAINED, (), ())
     if len(candidates) == 1:
         return Isolation(ISOLATED, tuple(candidates), complete)
-    # Candidates whose whole signature has fired explain the residuals better than those
-    # that need more residuals to fire: name them (one: isolated; several: their group).
     best = complete or tuple(candidates)
     return Isolation(ISOLATED if len(best) == 1 else FAULT_GROUP, best, complete)
 
@@ -96,8 +145,31 @@ def structural_candidates(
     return tuple(f for f in faults if all(f in signatures[r] for r in fired))
 
 
-# The binary rule by name: what ``--coverage`` and the structural prefilter use.
-isolate_structural = isolate
+def structural_isolation(
+    fired: AbstractSet[str], signatures: Mapping[str, frozenset[str]], faults: tuple[str, ...]
+) -> Isolation:
+    """The isolation the structure alone supports: every structurally consistent fault
+    (one: isolated; several: their group; none: unexplained), no preference among them."""
+    if not fired:
+        return Isolation(NO_FAULT, (), ())
+    candidates = structural_candidates(fired, signatures, faults)
+    complete = tuple(
+        f for f in candidates if all(r in fired for r, s in signatures.items() if f in s)
+    )
+    if not candidates:
+        return Isolation(UNEXPLAINED, (), ())
+    return Isolation(ISOLATED if len(candidates) == 1 else FAULT_GROUP, candidates, complete)
+
+
+def ranked_isolation(
+    ranking: Ranking, faults: tuple[str, ...], estimate: Estimate | None = None
+) -> Isolation:
+    """The ranking's survivors as an isolation (candidates in fault order), with the
+    leading candidate, its confidence and its size ``estimate``."""
+    kept = tuple(f for f in faults if f in ranking.ranked)
+    lead = ranking.leading
+    conf = ranking.confidence.get(lead) if lead is not None else None
+    return Isolation(ISOLATED if len(kept) == 1 else FAULT_GROUP, kept, (), lead, conf, estimate)
 
 
 def without(base: Isolation, rejected: AbstractSet[str]) -> Isolation:
@@ -108,7 +180,15 @@ def without(base: Isolation, rejected: AbstractSet[str]) -> Isolation:
     complete = tuple(f for f in base.complete if f not in rejected)
     if not kept:
         return Isolation(UNEXPLAINED, (), ())
-    return Isolation(ISOLATED if len(kept) == 1 else FAULT_GROUP, kept, complete)
+    out = replace(
+        base,
+        outcome=ISOLATED if len(kept) == 1 else FAULT_GROUP,
+        candidates=kept,
+        complete=complete,
+    )
+    if base.leading in rejected:  # the ranking's leader is gone: no leader named
+        out = replace(out, leading=None, confidence=None, estimate=None)
+    return out
 
 
 @dataclass(frozen=True)
@@ -121,24 +201,55 @@ class IsolationEvent:
     fired: frozenset[str]  # the residuals fired since the last acknowledge
     detection: DetectionEvent | None = None
     rejected: Mapping[str, str] | None = None
+    ranking: Ranking | None = None  # the quantitative ranking the isolation came from
 
 
 class IsolationStage:
     """Detection events in (``update``), the isolation they lead to out.
 
-    ``current`` is the isolation of the residuals fired since the last acknowledge.
+    ``base`` is the isolation of the residuals fired since the last acknowledge before the
+    bearing features: the quantitative ranking's survivors when the ranking has evidence
+    (``ranker``), otherwise every structurally consistent fault. ``current`` is ``base``
+    without the candidates the features reject. ``rerank`` asks the ranking again (at the
+    pipeline's batch boundaries).
     """
 
-    def __init__(self, signatures: Mapping[str, frozenset[str]], faults: tuple[str, ...]) -> None:
+    def __init__(
+        self,
+        signatures: Mapping[str, frozenset[str]],
+        faults: tuple[str, ...],
+        ranker: Ranker | None = None,
+    ) -> None:
         """``signatures``: the fault signature matrix, residual → the faults it is
-        sensitive to; ``faults``: every fault in the model, in order."""
+        sensitive to; ``faults``: every fault in the model, in order; ``ranker``: the
+        quantitative ranking (None: the structure alone)."""
         self.signatures = dict(signatures)
         self.faults = faults
+        self.ranker = ranker
         self.current = Isolation(NO_FAULT, (), ())
-        self.base = self.current  # the structural isolation, before the features
+        self.base = self.current  # the isolation before the features
+        self.ranking: Ranking | None = None  # the ranking ``base`` came from, if any
         self.fired: frozenset[str] = frozenset()
         self.first_detection: float | None = None  # since the last acknowledge
         self.rejected: dict[str, str] = {}
+
+    def _base(self, fired: frozenset[str], time: float) -> tuple[Isolation, Ranking | None]:
+        """The isolation of ``fired`` now: ranked when the ranking has evidence (and
+        explains it), otherwise structural."""
+        structural = structural_isolation(fired, self.signatures, self.faults)
+        if (
+            self.ranker is None
+            or self.first_detection is None
+            or structural.outcome not in (ISOLATED, FAULT_GROUP)
+        ):
+            return structural, None
+        ranked = self.ranker(structural.candidates, self.first_detection, time)
+        if ranked is None:  # no evidence yet
+            return structural, None
+        ranking, estimate = ranked
+        if not ranking.ranked:  # unexplained by any single candidate: the structure's set
+            return structural, ranking
+        return ranked_isolation(ranking, self.faults, estimate), ranking
 
     def update(self, detections: Iterable[DetectionEvent]) -> list[IsolationEvent]:
         """One isolation event per detection, in order."""
@@ -146,11 +257,27 @@ class IsolationStage:
         for det in detections:
             if self.first_detection is None:
                 self.first_detection = det.time
-            self.base = isolate(det.fired, self.signatures, self.faults)
             self.fired = det.fired
+            self.base, self.ranking = self._base(det.fired, det.time)
             self.current = without(self.base, set(self.rejected))
-            out.append(IsolationEvent(det.time, self.current, det.fired, det))
+            out.append(IsolationEvent(det.time, self.current, det.fired, det, None, self.ranking))
         return out
+
+    def rerank(self, time: float) -> list[IsolationEvent]:
+        """The ranking on the evidence up to ``time``: an event if the isolation changes
+        or a leader is first named."""
+        if self.first_detection is None or self.ranker is None:
+            return []
+        self.base, self.ranking = self._base(self.fired, time)
+        current = without(self.base, set(self.rejected))
+        # an event when the isolation changes, or when the ranking first names a leader
+        # (and its size) for it; the latest ranking and estimate are current either way
+        named = self.current.leading is None and current.leading is not None
+        changed = current != self.current or named
+        self.current = current
+        if not changed:
+            return []
+        return [IsolationEvent(time, current, self.fired, None, None, self.ranking)]
 
     def refine(self, time: float, rejected: Mapping[str, str]) -> list[IsolationEvent]:
         """The bearing features' rejections now (fault → reason): an event if the
@@ -160,12 +287,13 @@ class IsolationStage:
         if refined == self.current:
             return []
         self.current = refined
-        return [IsolationEvent(time, refined, self.fired, None, dict(rejected))]
+        return [IsolationEvent(time, refined, self.fired, None, dict(rejected), self.ranking)]
 
     def acknowledge(self) -> None:
         """The fired set is cleared (GW_Ack): no fault until the next detection."""
         self.current = Isolation(NO_FAULT, (), ())
         self.base = self.current
+        self.ranking = None
         self.fired = frozenset()
         self.first_detection = None
         self.rejected = {}

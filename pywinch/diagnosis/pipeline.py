@@ -28,8 +28,9 @@ sizes.
 
 from __future__ import annotations
 
+import functools
 import itertools
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
@@ -53,10 +54,13 @@ from pywinch.diagnosis.cusum import Cusum
 from pywinch.diagnosis.decoder import MeasurementDecoder, decode_numbers
 from pywinch.diagnosis.design import Calibration, DiagnosisDesign
 from pywinch.diagnosis.detection import DetectionEvent, DetectionStage, WindowResult
+from pywinch.diagnosis.estimation import Estimate, estimate
 from pywinch.diagnosis.features import BearingFeatureStage, FeatureCalibration
 from pywinch.diagnosis.isolation import NO_FAULT, Isolation, IsolationEvent, IsolationStage
 from pywinch.diagnosis.model import WinchModel
+from pywinch.diagnosis.ranking import SETTLE, Ranking, RankingStage
 from pywinch.diagnosis.residuals import GENERATORS, ResidualStage
+from pywinch.diagnosis.sensitivity import SensitivityTable, load_sensitivity
 
 __all__ = [
     "DetectionEvent",
@@ -108,6 +112,12 @@ class DiagnosisStatus:
         return "warm-up" if residual in self.warming_up else "running"
 
 
+@functools.cache
+def _shipped_sensitivity() -> SensitivityTable:
+    """The shipped fault sensitivity table, read once per process."""
+    return load_sensitivity()
+
+
 def _has(db: Database, name: str) -> bool:
     return any(m.name == name for m in db.messages)
 
@@ -128,7 +138,11 @@ class Diagnoser:
         capture: bool = False,
         time_scale: float = 1.0,
         feature_calibration: FeatureCalibration | None = None,
+        sensitivity: SensitivityTable | None = None,
+        ranking: bool = True,
     ) -> None:
+        """``sensitivity``: the fault sensitivity table of the quantitative ranking
+        (default the shipped one); ``ranking``: False isolates by the structure alone."""
         self.db = db
         self.design = design
         self.calibration = calibration
@@ -149,7 +163,14 @@ class Diagnoser:
         )
         settling = {r: self.residual_stage.settling_time(r) for r in self.residuals}
         self.detector = DetectionStage(calibration, self.residuals, settling, self.assembler.dt)
-        self.isolator = IsolationStage(design.signatures, design.faults)
+        # the quantitative ranking: regressors fed like the residuals, window results kept
+        self.ranking: RankingStage | None = None
+        if ranking:
+            table = sensitivity if sensitivity is not None else _shipped_sensitivity()
+            self.ranking = RankingStage(self.residuals, table, calibration, self.assembler.dt)
+        self.isolator = IsolationStage(
+            design.signatures, design.faults, self._rank if self.ranking is not None else None
+        )
         # bearing features (defect / unbalance / probe bias) on the bearings' residual pairs
         self.features = BearingFeatureStage(
             self.residuals,
@@ -288,10 +309,20 @@ class Diagnoser:
             else []
         )
         windows, detections = self.detector.push(residuals)
+        boundaries = (
+            self.ranking.push(
+                meas,
+                self.residual_stage.model,
+                residuals.restarted,
+                [(w.time, w.raw) for w in windows],
+            )
+            if self.ranking is not None
+            else []
+        )
         if detections:
             self.detections += detections
-        if closed:
-            self._isolate_in_time_order(detections, [w.time for w in closed])
+        if closed or boundaries:
+            self._isolate_in_time_order(detections, [w.time for w in closed], boundaries)
         elif detections:
             self.isolations += self.isolator.update(detections)
         if windows:
@@ -300,19 +331,43 @@ class Diagnoser:
             self.last_window = windows[-1]
         return windows
 
+    def _rank(
+        self, candidates: tuple[str, ...], first: float, now: float
+    ) -> tuple[Ranking, Estimate | None] | None:
+        """The ranking of ``candidates`` on the evidence from SETTLE s after the first
+        detection (the onset transient settled) up to ``now``, and the leading
+        candidate's size now."""
+        assert self.ranking is not None
+        ranked = self.ranking.rank(candidates, first + SETTLE, now)
+        if ranked is None:
+            return None
+        ranking, ev = ranked
+        lead = ranking.leading
+        if lead is None:
+            return ranking, None
+        fs = self.ranking.table.faults[lead]
+        dt = float(ev.time[-1] - ev.time.mean())
+        return ranking, estimate(ranking.fits[lead], fs, self.residual_stage.model, dt)
+
     def _isolate_in_time_order(
-        self, detections: list[DetectionEvent], window_times: list[float]
+        self,
+        detections: list[DetectionEvent],
+        window_times: list[float],
+        boundaries: Sequence[float] = (),
     ) -> None:
-        """Detections and closed feature windows of one run of samples, in the order of
-        their times (so that the isolation does not depend on how the samples were split
-        into blocks: live and offline give the same events)."""
+        """Detections, closed feature windows and the ranking's batch boundaries of one run
+        of samples, in the order of their times (so that the isolation does not depend on
+        how the samples were split into blocks: live and offline give the same events)."""
         events = sorted(
             [(d.time, 0, k) for k, d in enumerate(detections)]
             + [(t, 1, k) for k, t in enumerate(window_times)]
+            + [(t, 2, k) for k, t in enumerate(boundaries)]
         )
         for time, kind, k in events:
             if kind == 0:
                 self.isolations += self.isolator.update([detections[k]])
+            elif kind == 2:
+                self.isolations += self.isolator.rerank(time)
             self._refine_with_features(time)
 
     def _refine_with_features(self, time: float) -> None:

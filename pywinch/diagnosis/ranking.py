@@ -33,7 +33,8 @@ less sensitive never excludes anything, because its prediction is quantitative.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections import deque
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,7 +43,8 @@ from scipy import stats
 
 from pywinch.contract import AlarmIsolation
 from pywinch.diagnosis.design import Calibration
-from pywinch.diagnosis.sensitivity import FaultSensitivity, SensitivityTable
+from pywinch.diagnosis.model import WinchModel
+from pywinch.diagnosis.sensitivity import FaultSensitivity, RegressorBank, SensitivityTable
 
 __all__ = [
     "ALPHA",
@@ -50,6 +52,7 @@ __all__ = [
     "CandidateFit",
     "Evidence",
     "Ranking",
+    "RankingStage",
     "evidence",
     "rank",
 ]
@@ -287,3 +290,98 @@ def rank(
     total = sum(w.values()) or 1.0
     outcome = ISOLATED if len(keep) == 1 else FAULT_GROUP
     return Ranking(outcome, tuple(keep), {f: w[f] / total for f in keep}, fits)
+
+
+# Evidence starts this long after the first detection: the filters' responses to the
+# fault's onset (a step the table's steady regressors do not model) have settled.
+SETTLE = 0.2
+KEEP = 30.0  # seconds of window results and regressors kept for the evidence
+
+
+class RankingStage:
+    """The live ranking: regressors per run of samples, window results kept, ``rank`` on
+    the evidence since the change.
+
+    ``push`` takes each run of samples' measurements (the same runs the residual stage
+    gets, its filters restarted where the residuals' restart) and the decision windows the
+    run completed; the window means of the residuals and of the regressors are kept in a
+    ring of ``KEEP`` seconds. ``rank`` uses only windows up to a given time, so the result
+    does not depend on how the samples were split into runs (live and offline agree)."""
+
+    def __init__(
+        self,
+        residuals: Sequence[str],
+        table: SensitivityTable,
+        calibration: Calibration,
+        dt: float,
+        *,
+        batch: int = BATCH,
+        keep: float = KEEP,
+    ) -> None:
+        """``residuals``: the computed residuals; ``dt``: the sample time."""
+        self.residuals = tuple(residuals)
+        self.table = table
+        self.calibration = calibration
+        self.batch = batch
+        self.window = calibration.window
+        self.pairs = [p for p in table.pairs() if p[0] in self.residuals]
+        self.bank = RegressorBank(self.pairs, dt, self.window)
+        n = max(batch, round(keep / (self.window * dt)))
+        # (window end time, raw window means, regressor window means)
+        self._kept: deque[tuple[float, Mapping[str, float], dict[tuple[str, str], float]]] = deque(
+            maxlen=n
+        )
+        self._regs: deque[dict[tuple[str, str], float]] = deque()  # not yet paired
+        self._windows: deque[tuple[float, Mapping[str, float]]] = deque()
+        self.windows_seen = 0  # decision windows since the start (batch boundaries)
+
+    def push(
+        self,
+        meas: Mapping[str, FloatArray],
+        model: WinchModel,
+        restarted: Collection[str],
+        windows: Sequence[tuple[float, Mapping[str, float]]],
+    ) -> list[float]:
+        """One run of samples; ``windows``: (time, raw window means) of the decision
+        windows it completed. Returns the times of the batch boundaries among them."""
+        if restarted:
+            self.bank.restart(restarted)
+        regs = self.bank.push(meas, model)
+        n = len(next(iter(regs.values()))) if regs else len(windows)
+        for k in range(n):
+            self._regs.append({p: float(v[k]) for p, v in regs.items()})
+        self._windows.extend(windows)
+        while self._regs and self._windows:
+            t, raw = self._windows.popleft()
+            self._kept.append((t, raw, self._regs.popleft()))
+        boundaries = []
+        for t, _ in windows:
+            self.windows_seen += 1
+            if self.windows_seen % self.batch == 0:
+                boundaries.append(t)
+        return boundaries
+
+    def evidence(self, since: float, until: float) -> Evidence | None:
+        """Evidence from the kept windows with since < time <= until (None: too few)."""
+        rows = [w for w in self._kept if since < w[0] <= until]
+        if len(rows) < self.batch:
+            return None
+        # residuals that decided in at least half the windows (one in warm-up or suspended
+        # for most of them is left out, not every window with it)
+        names = [r for r in self.residuals if 2 * sum(r in w[1] for w in rows) >= len(rows)]
+        if not names:
+            return None
+        nan = math.nan
+        raw = {r: np.array([w[1].get(r, nan) for w in rows]) for r in names}
+        regs = {p: np.array([w[2].get(p, nan) for w in rows]) for p in self.pairs}
+        return evidence([w[0] for w in rows], raw, regs, self.calibration, self.batch)
+
+    def rank(
+        self, candidates: Sequence[str], since: float, until: float
+    ) -> tuple[Ranking, Evidence] | None:
+        """``candidates`` ranked on the evidence of (since, until], and that evidence
+        (None: no evidence)."""
+        ev = self.evidence(since, until)
+        if ev is None:
+            return None
+        return rank(ev, self.table, self.calibration, candidates), ev

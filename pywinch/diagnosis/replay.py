@@ -236,6 +236,7 @@ class ReplayResult:
             "alarms": sum(1 for e in self.events if e.kind == "raised"),
             "isolation": iso.outcome_name,
             "candidates": list(iso.candidates),
+            **iso.ranking_record(),
             "frames_lost": st.lost,
             "frames_invalid": st.invalid,
             "malformed_lines": self.problems.malformed,

@@ -25,7 +25,7 @@ docs/diagnosis.md gives the table and its regeneration.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -289,6 +289,16 @@ class RegressorBank:
         for bank in self._banks.values():
             bank.reset()
         self._carry.clear()
+
+    def restart(self, residuals: Collection[str]) -> None:
+        """Restart the filters of ``residuals``' pairs (where their residuals' filters
+        restart), keeping the partial window so the windows stay aligned with the
+        residuals'."""
+        drop = set(residuals)
+        keys = [f"{r}:{phi}" for r, phi in self.pairs if r in drop]
+        if keys:
+            for bank in self._banks.values():
+                bank.reset(keys)
 
     def push(
         self, meas: Mapping[str, FloatArray], model: WinchModel
