@@ -72,6 +72,27 @@ SMALL_BIASES = [
 ]
 
 
+LOWER_HOIST = {"kind": "lower_hoist"}
+# a minute of lower/hoist cycles: the evidence grows to the 30 s ring, the ranking is asked
+# about 230 times (at the table's own ratio of 1000 the f10 case ended "isolated f8")
+LONG_RUNS = [
+    ("f10", FaultEvent("f10", "offset", 20 * LSB_THETA_D / 3, 3.0), LOWER_HOIST, 20.0, 851),
+    ("f4", FaultEvent("f4", "offset", 20 * LSB_THETA_R / 3, 3.0), LOWER_HOIST, 30.0, 852),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("true", "fault", "profile", "m_pl", "seed"), LONG_RUNS)
+def test_a_minute_of_cycles_never_ends_in_a_wrong_single_answer(
+    true: str, fault: FaultEvent, profile: dict[str, object], m_pl: float, seed: int
+) -> None:
+    alarms = _alarms(_scenario(fault, profile, m_pl, seed, 60.0))
+    assert alarms
+    for a in alarms:
+        assert a.isolation.outcome_name != "isolated" or a.isolation.candidates == (true,), a
+        assert true in a.isolation.candidates, a
+
+
 @pytest.mark.parametrize(("true", "fault", "profile", "m_pl", "seed"), SMALL_BIASES)
 def test_small_biases_are_never_a_wrong_single_answer_live(
     true: str, fault: FaultEvent, profile: dict[str, object], m_pl: float, seed: int

@@ -233,9 +233,12 @@ class IsolationStage:
         self.first_detection: float | None = None  # since the last acknowledge
         self.rejected: dict[str, str] = {}
 
-    def _base(self, fired: frozenset[str], time: float) -> tuple[Isolation, Ranking | None]:
+    def _base(
+        self, fired: frozenset[str], time: float, keep: bool = False
+    ) -> tuple[Isolation, Ranking | None]:
         """The isolation of ``fired`` now: ranked when the ranking has evidence (and
-        explains it), otherwise structural."""
+        explains it), otherwise structural (``keep``: without evidence now, the base
+        stays as it is)."""
         structural = structural_isolation(fired, self.signatures, self.faults)
         if (
             self.ranker is None
@@ -244,8 +247,8 @@ class IsolationStage:
         ):
             return structural, None
         ranked = self.ranker(structural.candidates, self.first_detection, time)
-        if ranked is None:  # no evidence yet
-            return structural, None
+        if ranked is None:  # no evidence (yet, or in the kept windows)
+            return (self.base, self.ranking) if keep else (structural, None)
         ranking, estimate = ranked
         if not ranking.ranked:  # unexplained by any single candidate: the structure's set
             return structural, ranking
@@ -268,7 +271,7 @@ class IsolationStage:
         or a leader is first named."""
         if self.first_detection is None or self.ranker is None:
             return []
-        self.base, self.ranking = self._base(self.fired, time)
+        self.base, self.ranking = self._base(self.fired, time, keep=True)
         current = without(self.base, set(self.rejected))
         # an event when the isolation changes, or when the ranking first names a leader
         # (and its size) for it; the latest ranking and estimate are current either way

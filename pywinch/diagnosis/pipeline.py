@@ -13,8 +13,10 @@
   stream are suspended, their filters restart when it comes back.
 - detection (``DetectionStage``): decision windows, standardised window means, CUSUM (eq.
   4.9) → ``WindowResult``s and a ``DetectionEvent`` when a residual fires.
-- isolation (``IsolationStage``): detection events → ``IsolationEvent``s (the fired set
-  matched against the fault signature matrix).
+- isolation (``IsolationStage``): detection events → ``IsolationEvent``s: the fired set's
+  structural candidates, ranked by the fault sensitivity table (``RankingStage``: the
+  regressors fed like the residuals, ranked at every 5th window after the first detection),
+  the bearing features removing the bearing candidates they contradict.
 - alarms (``AlarmManager``, alarms.py) take the isolation and sensor events the session
   hands them (``Diagnoser.take_events``) and a ``DiagnosisStatus`` snapshot for the
   gateway frames; they never see the stages themselves.

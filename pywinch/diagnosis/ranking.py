@@ -49,6 +49,7 @@ from pywinch.diagnosis.sensitivity import FaultSensitivity, RegressorBank, Sensi
 __all__ = [
     "ALPHA",
     "RATIO",
+    "RATIO_LIVE",
     "CandidateFit",
     "Evidence",
     "Ranking",
@@ -296,6 +297,12 @@ def rank(
 # fault's onset (a step the table's steady regressors do not model) have settled.
 SETTLE = 0.2
 KEEP = 30.0  # seconds of window results and regressors kept for the evidence
+# The live ranking's likelihood ratio. Live, the ranking is asked again at every batch on
+# evidence growing to KEEP s, where the table's model error (correlated over the evidence)
+# accumulates: at 1000, a drum-encoder bias of a third of 20 LSB on a lower/hoist cycle
+# came out "isolated f8" after 47 s (ΔAIC 17 for a model misfit). A wrong single answer is
+# the worst outcome; 10⁶ (2 ln = 27.6) keeps the group there and costs f1 one batch.
+RATIO_LIVE = 1e6
 
 
 class RankingStage:
@@ -317,9 +324,12 @@ class RankingStage:
         *,
         batch: int = BATCH,
         keep: float = KEEP,
+        ratio: float = RATIO_LIVE,
     ) -> None:
-        """``residuals``: the computed residuals; ``dt``: the sample time."""
+        """``residuals``: the computed residuals; ``dt``: the sample time; ``ratio``: the
+        relative test's likelihood ratio."""
         self.residuals = tuple(residuals)
+        self.ratio = ratio
         self.table = table
         self.calibration = calibration
         self.batch = batch
@@ -384,4 +394,4 @@ class RankingStage:
         ev = self.evidence(since, until)
         if ev is None:
             return None
-        return rank(ev, self.table, self.calibration, candidates), ev
+        return rank(ev, self.table, self.calibration, candidates, self.ratio), ev
