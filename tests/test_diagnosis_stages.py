@@ -28,7 +28,12 @@ from pywinch.diagnosis.assembly import (
 from pywinch.diagnosis.decoder import MeasurementDecoder, MessageDecoder
 from pywinch.diagnosis.design import load_calibration, load_design
 from pywinch.diagnosis.detection import DetectionEvent, DetectionStage
-from pywinch.diagnosis.isolation import ISOLATED, IsolationStage, structural_isolation
+from pywinch.diagnosis.isolation import (
+    FAULT_GROUP,
+    ISOLATED,
+    IsolationStage,
+    structural_isolation,
+)
 from pywinch.diagnosis.model import nominal_model
 from pywinch.diagnosis.pipeline import DiagnosisStatus
 from pywinch.diagnosis.residuals import GENERATORS, ResidualBlock, ResidualStage
@@ -277,8 +282,10 @@ def test_alarms_from_isolation_and_sensor_events_as_dbc_frames() -> None:
     assert (status["gw_frames_lost"], status["gw_frames_invalid"]) == (3, 2)
     alarm = _decoded("GW_Alarm", frames["GW_Alarm"].data)
     assert alarm["alarm_latched"] == 1 and alarm["alarm_acknowledged"] == 0
-    assert alarm["alarm_isolation"] == ISOLATED and alarm["alarm_severity"] == 2
-    assert alarm["alarm_candidates"] == iso.isolation.mask(DESIGN.faults) == 1 << 0  # f1
+    # r9 alone: f1 and f4 both explain it (the binary rule named f1 for its complete
+    # signature; a rotor-angle bias whose other residuals are slower is not excluded)
+    assert alarm["alarm_isolation"] == FAULT_GROUP and alarm["alarm_severity"] == 2
+    assert alarm["alarm_candidates"] == iso.isolation.mask(DESIGN.faults) == 1 << 0 | 1 << 3
     assert alarm["alarm_residuals_fired"] == alarm["alarm_cusum_exceeded"] == 1 << r9
     # an acknowledge: one frame shows it at once, then the alarm is no longer latched
     ack = DB.get_message_by_name("GW_Ack").encode({"ack_mask": 0, "ack_counter": 7})
