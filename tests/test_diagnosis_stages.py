@@ -28,7 +28,12 @@ from pywinch.diagnosis.assembly import (
 from pywinch.diagnosis.decoder import MeasurementDecoder, MessageDecoder
 from pywinch.diagnosis.design import load_calibration, load_design
 from pywinch.diagnosis.detection import DetectionEvent, DetectionStage
-from pywinch.diagnosis.isolation import ISOLATED, IsolationStage, isolate
+from pywinch.diagnosis.isolation import (
+    FAULT_GROUP,
+    ISOLATED,
+    IsolationStage,
+    structural_isolation,
+)
 from pywinch.diagnosis.model import nominal_model
 from pywinch.diagnosis.pipeline import DiagnosisStatus
 from pywinch.diagnosis.residuals import GENERATORS, ResidualBlock, ResidualStage
@@ -226,17 +231,21 @@ def test_isolation_of_detection_events_as_the_pipeline_alarms_them() -> None:
     result = run(plant_frames(_f1_scenario()))
     diag = result.session.diag
     assert diag.detections
-    stage = IsolationStage(DESIGN.signatures, DESIGN.faults)
-    events = stage.update(diag.detections)
     alarms = [e for e in result.events if e.kind in ("raised", "updated")]
-    assert [e.isolation for e in events] == [a.isolation for a in alarms]
-    assert [e.time for e in events] == [a.time for a in alarms]
-    assert stage.current.outcome == ISOLATED and stage.current.candidates == ("f1",)
+    # every isolation event is alarmed, at its time: the detections' and the ranking's
+    assert [e.isolation for e in diag.isolations] == [a.isolation for a in alarms]
+    assert [e.time for e in diag.isolations] == [a.time for a in alarms]
+    # a stage with the pipeline's ranking gives the detections' isolations again
+    stage = IsolationStage(DESIGN.signatures, DESIGN.faults, diag.isolator.ranker)
+    events = stage.update(diag.detections)
+    at_detections = [e for e in diag.isolations if e.detection is not None]
+    assert [e.isolation for e in events] == [e.isolation for e in at_detections]
     assert all(e.detection is d for e, d in zip(events, diag.detections, strict=True))
+    assert diag.isolation().outcome == ISOLATED and diag.isolation().candidates == ("f1",)
     # a fired set no single fault explains
     two = DetectionEvent(9.0, "r7", 20.0, frozenset({"r7", "r38"}))
     (ev,) = stage.update([two])
-    assert ev.isolation == isolate({"r7", "r38"}, DESIGN.signatures, DESIGN.faults)
+    assert ev.isolation == structural_isolation({"r7", "r38"}, DESIGN.signatures, DESIGN.faults)
     assert ev.isolation.outcome_name == "unexplained"
     stage.acknowledge()
     assert stage.current.outcome_name == "no_fault"
@@ -273,8 +282,10 @@ def test_alarms_from_isolation_and_sensor_events_as_dbc_frames() -> None:
     assert (status["gw_frames_lost"], status["gw_frames_invalid"]) == (3, 2)
     alarm = _decoded("GW_Alarm", frames["GW_Alarm"].data)
     assert alarm["alarm_latched"] == 1 and alarm["alarm_acknowledged"] == 0
-    assert alarm["alarm_isolation"] == ISOLATED and alarm["alarm_severity"] == 2
-    assert alarm["alarm_candidates"] == iso.isolation.mask(DESIGN.faults) == 1 << 0  # f1
+    # r9 alone: f1 and f4 both explain it (the binary rule named f1 for its complete
+    # signature; a rotor-angle bias whose other residuals are slower is not excluded)
+    assert alarm["alarm_isolation"] == FAULT_GROUP and alarm["alarm_severity"] == 2
+    assert alarm["alarm_candidates"] == iso.isolation.mask(DESIGN.faults) == 1 << 0 | 1 << 3
     assert alarm["alarm_residuals_fired"] == alarm["alarm_cusum_exceeded"] == 1 << r9
     # an acknowledge: one frame shows it at once, then the alarm is no longer latched
     ack = DB.get_message_by_name("GW_Ack").encode({"ack_mask": 0, "ack_counter": 7})
