@@ -313,7 +313,8 @@ class StreamIntegrity:
             return [(t, frame_id, data, PASS)]
         payload = int.from_bytes(data, "little")  # at most 8 bytes (else: wrong length)
         counter = self._counter(track, payload)
-        if track.offset:  # realigned: the assembler sees the counter of its siblings' ticks
+        if track.offset and not track.counter_mask >> (8 * len(data)):
+            # realigned: the assembler sees the counter of its siblings' ticks
             payload = (payload & ~track.counter_mask) | (counter << track.counter_start)
             data = payload.to_bytes(len(data), "little")
         action = PASS
@@ -357,6 +358,8 @@ class StreamIntegrity:
                 self._segment(t, "tick_gap", f"the drive (the sample clock) silent {quiet:.6g} s")
                 action = SEGMENT
             elif ahead < track.modulus // 2 and ahead > own + JITTER:
+                if track.counter_mask >> (8 * len(data)):
+                    alone = False  # too short to hold its counter: no member to realign
                 # The counter jumped. The drive's three messages are one sample: if this
                 # member jumped alone (its siblings go on), it is realigned to their ticks
                 # (its counter shifted back by the jump); either way the tick is a hole in
