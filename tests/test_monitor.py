@@ -67,7 +67,8 @@ def test_render_of_a_fault_fits_80x24_with_the_lamp_lit() -> None:
     assert "ISOLATED f1" in text
     assert "frames/s" in text and "load ≈" in text
     assert "i_a/b/c" in text and " A" in text and "z_pl" in text and " m" in text
-    assert "raised" in text  # the event list
+    # the event list: the alarm's latest events (the ranking's "updated" may follow "raised")
+    assert "raised" in text or "updated" in text
 
 
 def test_render_of_a_healthy_bus() -> None:
