@@ -147,7 +147,7 @@ class BusLink:
             self.stats.outages += 1
             self._out_since = self._quiet_since = time.monotonic()
             self._gap_from = self.last_rx
-            self.report(f"bus lost: {why}; diagnosis suspended, retrying")
+            self.report(f"bus lost: {why}; retrying")
         self.rx_trouble = why
 
     def _come_back(self, msg: can.Message) -> None:
@@ -156,7 +156,7 @@ class BusLink:
         self.stats.outage_s += out_s
         if self._gap_from is not None:
             self._gap = Gap(self._gap_from, msg.timestamp)
-        self.report(f"bus back after {out_s:.1f} s ({self.rx_trouble}); diagnosis resumes")
+        self.report(f"bus back after {out_s:.1f} s ({self.rx_trouble})")
         self.rx_trouble = None
         self._out_since = self._quiet_since = None
         self._backoff = _BACKOFF_START_S

@@ -83,7 +83,8 @@ def test_fault_injected_by_frame_raises_the_alarm_seen_by_candump(
     events = [json.loads(line) for line in diag_out.read_text().splitlines() if line.strip()]
     raised = [e for e in events if e.get("event") == "raised"]
     assert raised, diag_err.read_text()
-    assert all(e["event"] not in ("raised", "updated") or "f3" in e["candidates"] or
+    # alarm records only (the bus and summary records carry no event)
+    assert all(e.get("event") not in ("raised", "updated") or "f3" in e["candidates"] or
                e["candidates"] == [] for e in events)  # fmt: skip
     assert "f3" in raised[0]["candidates"]
     alarm = DB.get_message_by_name("GW_Alarm")

@@ -108,8 +108,8 @@ def run(args: argparse.Namespace) -> int:
         result.stopped_by = stop_signal[0]
     errors = f" ({result.error_frames} error frames)" if result.error_frames else ""
     trouble = describe(result.bus)
-    errors += f"; bus: {trouble}" if trouble else ""
     why = f", stopped by {result.stopped_by}" if result.stopped_by else ""
+    why += f"; bus: {trouble}" if trouble else ""
     print(
         f"pywinch record: {result.frames} frames{errors} written to {out} "
         f"in {result.duration_s:.1f} s{why}",
