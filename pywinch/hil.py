@@ -28,6 +28,7 @@ import numpy as np
 from pywinch import _core
 from pywinch.errors import Error, UsageError
 from pywinch.jsonl import print_json_record
+from pywinch.logs.arrays import FrameArrays
 from pywinch.logs.writer import LOG_FORMATS, open_writer
 from pywinch.plant import (
     PlantError,
@@ -42,6 +43,7 @@ __all__ = [
     "InterfaceGoneError",
     "build_node",
     "load_run_scenario",
+    "node_frame_arrays",
     "request_rt",
     "serve",
     "simulate_to_log",
@@ -108,6 +110,24 @@ def build_node(
         )
     except ValueError as exc:
         raise UsageError(f"scenario {sc.name}: {exc}") from exc
+
+
+def node_frame_arrays(node: _core.PlantNode, ticks: int, fault_frames: bool = False) -> FrameArrays:
+    """The frames of ``ticks`` unpaced ticks of ``node`` as arrays (classical frames only,
+    payloads little-endian in a uint64): what ``pywinch simulate`` and the array reader
+    give, for in-memory runs that need no log file (campaigns, calibration tools)."""
+    out = node.run_unpaced(ticks, fault_frames)
+    keep = ~np.asarray(out["is_extended"], dtype=bool)
+    data = np.ascontiguousarray(out["data"])[keep].astype(np.uint64)
+    payload = np.zeros(len(data), dtype=np.uint64)
+    for k in range(data.shape[1] if data.ndim == 2 else 0):
+        payload |= data[:, k] << np.uint64(8 * k)
+    return FrameArrays(
+        np.asarray(out["time"], dtype=np.float64)[keep],
+        np.asarray(out["id"], dtype=np.int64)[keep],
+        np.asarray(out["len"], dtype=np.int64)[keep],
+        payload,
+    )
 
 
 def tight_timer_slack() -> None:

@@ -30,8 +30,7 @@ from pywinch.diagnosis.features import (
 from pywinch.diagnosis.model import nominal_model
 from pywinch.diagnosis.pipeline import Diagnoser
 from pywinch.diagnosis.session import DiagnosisSession
-from pywinch.hil import build_node
-from pywinch.logs.arrays import FrameArrays
+from pywinch.hil import build_node, node_frame_arrays
 from pywinch.plant import FaultEvent, Scenario
 
 N_B = 4
@@ -113,17 +112,7 @@ def _run(
         faults=[fault] if fault else [],
     )
     node = build_node(sc)
-    out = node.run_unpaced(round(duration / node.tick_s), False)
-    data = np.ascontiguousarray(out["data"]).astype(np.uint8)
-    pay = np.zeros(len(data), dtype=np.uint64)
-    for k in range(8):
-        pay |= data[:, k].astype(np.uint64) << np.uint64(8 * k)
-    fa = FrameArrays(
-        np.asarray(out["time"], float),
-        np.asarray(out["id"], np.int64),
-        np.asarray(out["len"], np.int64),
-        pay,
-    )
+    fa = node_frame_arrays(node, round(duration / node.tick_s))
     block = assemble_clean(db, fa, {m.frame_id for m in db.messages if m.name in _PASSIVE})
     assert block is not None
     diag = Diagnoser(

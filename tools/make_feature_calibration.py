@@ -65,8 +65,7 @@ def _windows(
     from pywinch.diagnosis.design import load_calibration
     from pywinch.diagnosis.model import nominal_model
     from pywinch.diagnosis.pipeline import Diagnoser
-    from pywinch.hil import build_node
-    from pywinch.logs.arrays import FrameArrays
+    from pywinch.hil import build_node, node_frame_arrays
     from pywinch.plant import FaultEvent, Scenario
 
     # frames that do not change the diagnosis (the payload mass is constant in these runs)
@@ -90,17 +89,7 @@ def _windows(
         faults=events,
     )
     node = build_node(sc)
-    out = node.run_unpaced(round(duration / node.tick_s), False)
-    data = np.ascontiguousarray(out["data"]).astype(np.uint8)
-    pay = np.zeros(len(data), dtype=np.uint64)
-    for k in range(8):
-        pay |= data[:, k].astype(np.uint64) << np.uint64(8 * k)
-    fa = FrameArrays(
-        np.asarray(out["time"], float),
-        np.asarray(out["id"], np.int64),
-        np.asarray(out["len"], np.int64),
-        pay,
-    )
+    fa = node_frame_arrays(node, round(duration / node.tick_s))
     passive = {m.frame_id for m in db.messages if m.name in passive_names}
     block = assemble_clean(db, fa, passive)
     if block is None:

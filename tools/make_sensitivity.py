@@ -325,8 +325,7 @@ def run_job(job: Job) -> tuple[Job, np.ndarray, dict[str, np.ndarray], dict[str,
     from pywinch.diagnosis.model import nominal_model
     from pywinch.diagnosis.pipeline import Diagnoser
     from pywinch.diagnosis.sensitivity import RegressorBank
-    from pywinch.hil import build_node
-    from pywinch.logs.arrays import FrameArrays
+    from pywinch.hil import build_node, node_frame_arrays
     from pywinch.plant import FaultEvent, Scenario
 
     params = dict(job.params)
@@ -345,17 +344,7 @@ def run_job(job: Job) -> tuple[Job, np.ndarray, dict[str, np.ndarray], dict[str,
         faults=faults,
     )
     node = build_node(sc)
-    out = node.run_unpaced(round(DURATION / node.tick_s), False)
-    data = np.ascontiguousarray(out["data"]).astype(np.uint64)
-    pay = np.zeros(len(data), dtype=np.uint64)
-    for k in range(8):
-        pay |= data[:, k] << np.uint64(8 * k)
-    fa = FrameArrays(
-        np.asarray(out["time"], float),
-        np.asarray(out["id"], np.int64),
-        np.asarray(out["len"], np.int64),
-        pay,
-    )
+    fa = node_frame_arrays(node, round(DURATION / node.tick_s))
     db = default_dbc()
     cal = load_calibration()
     model = nominal_model({"m_pl": float(params["m_pl"])})

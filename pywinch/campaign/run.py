@@ -33,7 +33,7 @@ from pywinch.diagnosis.isolation import Isolation
 from pywinch.diagnosis.model import nominal_model
 from pywinch.diagnosis.replay import ReplayResult, replay, replay_arrays
 from pywinch.diagnosis.session import DiagnosisSession, Frame
-from pywinch.hil import build_node
+from pywinch.hil import build_node, node_frame_arrays
 from pywinch.logs.arrays import FrameArrays
 
 __all__ = ["LEVELS", "isolation_record", "run_case"]
@@ -84,19 +84,7 @@ def _node_arrays(case: Case) -> tuple[FrameArrays, list[Frame] | None, float]:
     started = time.perf_counter()
     node = build_node(case.scenario())
     ticks = round(case.duration / node.tick_s)
-    out = node.run_unpaced(ticks, True)
-    keep = ~np.asarray(out["is_extended"], dtype=bool)
-    data = np.ascontiguousarray(out["data"])[keep].astype(np.uint8)
-    lens = np.asarray(out["len"], dtype=np.int64)[keep]
-    payload = np.zeros(len(data), dtype=np.uint64)
-    for k in range(min(8, data.shape[1] if data.ndim == 2 else 0)):
-        payload |= data[:, k].astype(np.uint64) << np.uint64(8 * k)
-    fa = FrameArrays(
-        np.asarray(out["time"], dtype=np.float64)[keep],
-        np.asarray(out["id"], dtype=np.int64)[keep],
-        lens,
-        payload,
-    )
+    fa = node_frame_arrays(node, ticks, True)
     return fa, None, time.perf_counter() - started
 
 
