@@ -7,11 +7,14 @@ import argparse
 import math
 import sys
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from pywinch.errors import UsageError
-from pywinch.injection import HandFrame, cansend_line, send_frame
 from pywinch.jsonl import print_json_record
 from pywinch.logs.reader import check_log_path
+
+if TYPE_CHECKING:
+    from pywinch.injection import HandFrame
 
 __all__ = [
     "CliError",
@@ -94,6 +97,9 @@ def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
 
 def deliver(args: argparse.Namespace, frame: HandFrame) -> None:
     """Send ``frame`` unless --dry-run; print it (with its note) and its cansend line."""
+    # python-can and cantools' encoder only for the commands that send (inject, ack).
+    from pywinch.injection import cansend_line, send_frame
+
     msg = frame.msg
     line = cansend_line(args.channel, msg)
     if not args.dry_run:

@@ -11,25 +11,30 @@ beyond it.
 Discretisation: scipy's first-order-hold (triangle) method, so that piecewise-linear sample
 reconstruction, not a staircase, is filtered: s F and F stay consistent to O((ωT)²), where a
 zero-order hold would leave an O(ωT) half-sample skew between a term and its derivative.
-Blocks are filtered with scipy.signal.lfilter carrying the filter state, so feeding a signal
-in one block or in many gives the same result. ``ResidualBank`` runs every term of a set of
-residual generators (residuals.py) through these filters, block by block.
+Blocks are filtered with scipy's compiled lfilter routine carrying the filter state, so
+feeding a signal in one block or in many gives the same result. ``ResidualBank`` runs every
+term of a set of residual generators (residuals.py) through these filters, block by block.
+
+Start-up: importing ``scipy.signal`` costs 1.5-2 s (it imports scipy.stats, interpolate,
+optimize, …), more than a short replay's work. So this module never imports it on the
+common path: the coefficients of the filters the residual generators use at the drive's
+1 ms sample time come from :mod:`pywinch.diagnosis.filter_table` (generated with scipy by
+``tools/gen_filter_table.py``, checked bit for bit against :func:`design_with_scipy` by the
+tests), and the filter itself is scipy's compiled ``_linear_filter`` loaded from its
+extension module alone (:func:`_load_linear_filter`). Any other (τ, dt) is designed with
+scipy.signal, imported then.
 """
 
 from __future__ import annotations
 
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy import signal
 
-try:  # scipy's compiled filter routine behind lfilter (see _lfilter)
-    from scipy.signal._sigtools import _linear_filter
-except ImportError:  # pragma: no cover - another scipy layout
-    _linear_filter = None
+from pywinch.diagnosis.filter_table import FILTER_TABLE
 
 if TYPE_CHECKING:
     from pywinch.diagnosis.model import WinchModel
@@ -37,7 +42,44 @@ if TYPE_CHECKING:
 
 FloatArray = npt.NDArray[np.float64]
 
-__all__ = ["DerivativeFilter", "FilterBank", "ResidualBank"]
+__all__ = ["DerivativeFilter", "FilterBank", "ResidualBank", "design_with_scipy"]
+
+#: (numerators of F, s·F, s²·F; denominator; lfilter_zi of each numerator, for a unit step)
+Design = tuple[
+    tuple[FloatArray, FloatArray, FloatArray], FloatArray, tuple[FloatArray, FloatArray, FloatArray]
+]
+
+
+def design_with_scipy(tau: float, dt: float) -> Design:
+    """The filters of :class:`DerivativeFilter` designed with scipy.signal (the reference
+    that ``tools/gen_filter_table.py`` tabulates): the controllable canonical form of
+    a³/(s + a)³ with outputs a³·x, a³·ẋ, a³·ẍ, discretised with a first-order hold."""
+    from scipy import signal  # 1.5-2 s of imports: only for a (τ, dt) not in the table
+
+    a = 1.0 / tau
+    a_mat = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-(a**3), -3 * a**2, -3 * a]])
+    b_mat = np.array([[0.0], [0.0], [1.0]])
+    c_mat = a**3 * np.eye(3)
+    d_mat = np.zeros((3, 1))
+    ad, bd, cd, dd, _ = signal.cont2discrete((a_mat, b_mat, c_mat, d_mat), dt, "foh")
+    nums = []
+    den = np.ones(1)
+    for k in range(3):
+        num, den = signal.ss2tf(ad, bd, cd[k : k + 1], dd[k : k + 1])
+        nums.append(np.asarray(num[0], dtype=np.float64))
+    den = np.asarray(den, dtype=np.float64)
+    zis = [np.asarray(signal.lfilter_zi(num, den), dtype=np.float64) for num in nums]
+    return (nums[0], nums[1], nums[2]), den, (zis[0], zis[1], zis[2])
+
+
+def _design(tau: float, dt: float) -> Design:
+    """The tabulated design of (τ, dt), else scipy's."""
+    hit = FILTER_TABLE.get((tau, dt))
+    if hit is None:
+        return design_with_scipy(tau, dt)
+    nums, den, zis = hit
+    arr = [np.array(v, dtype=np.float64) for v in (*nums, den, *zis)]
+    return (arr[0], arr[1], arr[2]), arr[3], (arr[4], arr[5], arr[6])
 
 
 @dataclass(frozen=True)
@@ -48,29 +90,22 @@ class DerivativeFilter:
     dt: float
     numerators: tuple[FloatArray, FloatArray, FloatArray] = field(init=False, repr=False)
     denominator: FloatArray = field(init=False, repr=False)
+    #: lfilter_zi of each numerator: the state at rest for a unit input.
+    unit_states: tuple[FloatArray, FloatArray, FloatArray] = field(
+        init=False, repr=False, compare=False
+    )
 
     def __post_init__(self) -> None:
         if not (self.tau > 0 and self.dt > 0):
             raise ValueError("filter time constant and sample time must be > 0")
-        a = 1.0 / self.tau
-        # Controllable canonical form of a³/(s + a)³: states x, ẋ, ẍ; outputs a³·x^(k).
-        a_mat = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-(a**3), -3 * a**2, -3 * a]])
-        b_mat = np.array([[0.0], [0.0], [1.0]])
-        c_mat = a**3 * np.eye(3)
-        d_mat = np.zeros((3, 1))
-        ad, bd, cd, dd, _ = signal.cont2discrete((a_mat, b_mat, c_mat, d_mat), self.dt, "foh")
-        nums = []
-        den = np.ones(1)
-        for k in range(3):
-            num, den = signal.ss2tf(ad, bd, cd[k : k + 1], dd[k : k + 1])
-            nums.append(np.asarray(num[0], dtype=np.float64))
-        object.__setattr__(self, "numerators", (nums[0], nums[1], nums[2]))
-        object.__setattr__(self, "denominator", np.asarray(den, dtype=np.float64))
+        nums, den, zis = _design(self.tau, self.dt)
+        object.__setattr__(self, "numerators", nums)
+        object.__setattr__(self, "denominator", den)
+        object.__setattr__(self, "unit_states", zis)
 
     def initial_state(self, order: int, value: float) -> FloatArray:
         """Filter state at rest for a signal that has been constant at ``value``."""
-        zi = signal.lfilter_zi(self.numerators[order], self.denominator)
-        return np.asarray(zi * value, dtype=np.float64)
+        return np.asarray(self.unit_states[order] * value, dtype=np.float64)
 
 
 class FilterBank:
@@ -95,7 +130,14 @@ class FilterBank:
         zi = self._state.get(key)
         if zi is None:
             zi = self.filter.initial_state(order, float(u[0]) if len(u) else 0.0)
-        y, zf = signal.lfilter(self.filter.numerators[order], self.filter.denominator, u, zi=zi)
+        b, a = self.filter.numerators[order], self.filter.denominator
+        if len(u) == 0:  # lfilter's own answer (it zeroes the state): kept as it was
+            from scipy import signal
+
+            y, zf = signal.lfilter(b, a, u, zi=zi)
+        else:
+            y2, zf2 = _lfilter(b, a, np.asarray(u, dtype=np.float64)[None, :], zi[None, :])
+            y, zf = y2[0], zf2[0]
         self._state[key] = zf
         return np.asarray(y, dtype=np.float64)
 
@@ -232,6 +274,45 @@ class ResidualBank:
         return out
 
 
+def _load_linear_filter() -> Any:
+    """scipy's compiled routine behind lfilter, ``scipy.signal._sigtools._linear_filter``,
+    loaded from its extension module without importing the ``scipy.signal`` package (which
+    imports 1.5-2 s of scipy). None if this scipy has no such module (then lfilter is used).
+
+    The extension module needs only numpy; it is loaded under its own name, not entered in
+    ``sys.modules`` (an ``import scipy.signal`` later loads its own copy, as it would have)."""
+    import importlib.machinery
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    name = "scipy.signal._sigtools"
+    loaded = sys.modules.get(name)
+    if loaded is not None:
+        return getattr(loaded, "_linear_filter", None)
+    try:
+        spec = importlib.util.find_spec("scipy")
+        if spec is None or spec.origin is None:
+            return None
+        folder = Path(spec.origin).parent / "signal"
+        for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+            path = folder / f"_sigtools{suffix}"
+            if path.is_file():
+                loader = importlib.machinery.ExtensionFileLoader(name, str(path))
+                module_spec = importlib.util.spec_from_loader(name, loader)
+                if module_spec is None:
+                    return None
+                module = importlib.util.module_from_spec(module_spec)
+                loader.exec_module(module)
+                return getattr(module, "_linear_filter", None)
+    except (ImportError, OSError):  # pragma: no cover - another scipy layout
+        return None
+    return None  # pragma: no cover - another scipy layout
+
+
+_linear_filter = _load_linear_filter()
+
+
 def _lfilter(
     b: FloatArray, a: FloatArray, x: FloatArray, zi: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
@@ -239,13 +320,16 @@ def _lfilter(
 
     lfilter's own work for a denominator of order > 0 is one call of scipy's compiled
     ``_linear_filter``; its argument handling costs 4x that call on a live block of ten
-    samples (measured: 6.9 against 1.8 µs). The compiled routine is called directly when
-    this scipy has it (the results are the same, bit for bit: tested).
+    samples (measured: 6.9 against 1.8 µs), and importing it costs 1.5-2 s of start-up.
+    The compiled routine is called directly when this scipy has it (the results are the
+    same, bit for bit: tested).
     """
     if x.shape[1] == 0:  # no samples: the state is unchanged (lfilter would zero it)
         return x.copy(), zi
     if _linear_filter is not None:
         y, zf = _linear_filter(b, a, x, 1, zi)
     else:  # pragma: no cover - another scipy layout
+        from scipy import signal
+
         y, zf = signal.lfilter(b, a, x, axis=1, zi=zi)
     return y, zf

@@ -39,7 +39,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy import stats
 
 from pywinch.contract import AlarmIsolation
 from pywinch.diagnosis.design import Calibration
@@ -223,6 +222,14 @@ def _gls(
     return theta, rss, cov
 
 
+def _chi2_quantile(dof: int) -> float:
+    """The (1 − ALPHA) quantile of χ² with ``dof`` degrees of freedom. scipy.stats is
+    imported here, when an alarm is ranked, not at start-up (it costs 1.2 s of imports)."""
+    from scipy import stats
+
+    return float(stats.chi2.ppf(1.0 - ALPHA, dof))
+
+
 def _fit(
     fault: str, fs: FaultSensitivity, ev: Evidence, sigma: Mapping[str, float], q: FloatArray
 ) -> CandidateFit | None:
@@ -244,7 +251,7 @@ def _fit(
         _, rss, _ = _gls(y, np.zeros((len(y), 0)), nb, m, white, q, None)
         theta, cov, k = np.zeros(x.shape[1]), np.zeros((x.shape[1], x.shape[1])), 0
     dof = max(len(y) - k, 1)
-    ok = rss <= float(stats.chi2.ppf(1.0 - ALPHA, dof))
+    ok = rss <= _chi2_quantile(dof)
     return CandidateFit(fault, rss, dof, k, theta, cov, ok, rss + 2 * k)
 
 
@@ -256,7 +263,7 @@ def _defect_fit(fault: str, ev: Evidence, q: FloatArray) -> CandidateFit:
     white = np.full(z.shape, 1.0 / ev.batch)
     _, rss, _ = _gls(z.ravel(), np.zeros((z.size, 0)), nb, len(keep), white, q[keep], None)
     dof = max(z.size, 1)
-    ok = rss <= float(stats.chi2.ppf(1.0 - ALPHA, dof))
+    ok = rss <= _chi2_quantile(dof)
     return CandidateFit(fault, rss, dof, 0, np.zeros(0), np.zeros((0, 0)), ok, math.inf)
 
 

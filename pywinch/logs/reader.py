@@ -43,12 +43,14 @@ import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TextIO
-
-import can
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, TextIO
 
 from pywinch.canerror import CAN_ERR_FLAG
 from pywinch.errors import Error, UsageError
+
+if TYPE_CHECKING:
+    import can
 
 __all__ = [
     "CANDUMP_FRAME",
@@ -64,6 +66,27 @@ __all__ = [
     "read_candump_lines",
     "read_log",
 ]
+
+_CAN: ModuleType | None = None
+
+
+def _can() -> ModuleType:
+    """python-can, imported on first use: ``import can`` costs 0.15-0.5 s (it imports every
+    interface and asyncio), and a clean candump log decoded or replayed by the numpy readers
+    never makes a can.Message."""
+    global _CAN
+    if _CAN is None:
+        import can as module
+
+        _CAN = module
+    return _CAN
+
+
+def _message(**fields: Any) -> can.Message:
+    """A can.Message of ``fields``."""
+    message: can.Message = _can().Message(**fields)
+    return message
+
 
 #: The payload lengths a CAN FD frame can have.
 FD_LENGTHS = frozenset((0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64))
@@ -150,7 +173,7 @@ def _make(
 ) -> can.Message:
     ident, extended, error = can_id
     if error:
-        return can.Message(
+        return _message(
             timestamp=timestamp or 0.0,
             arbitration_id=ident,
             is_extended_id=False,
@@ -160,7 +183,7 @@ def _make(
             check=False,
         )
     if remote_dlc is not None:
-        return can.Message(
+        return _message(
             timestamp=timestamp or 0.0,
             arbitration_id=ident,
             is_extended_id=extended,
@@ -175,7 +198,7 @@ def _make(
             raise LogFormatError(f"{len(data)} bytes is not a CAN FD length")
     elif len(data) > 8:
         raise LogFormatError(f"{len(data)} data bytes in a classical CAN frame")
-    return can.Message(
+    return _message(
         timestamp=timestamp or 0.0,
         arbitration_id=ident,
         is_extended_id=extended,
@@ -300,7 +323,7 @@ def parse_candump_line(line: str) -> tuple[float | None, can.Message]:
     if fast is not None:
         stamp, channel, ident, data, direction = fast.groups()
         timestamp = float(stamp)
-        return timestamp, can.Message(
+        return timestamp, _message(
             timestamp=timestamp,
             arbitration_id=int(ident, 16),
             is_extended_id=False,
@@ -385,15 +408,20 @@ def detect_format(path: Path) -> str:
 _ASC_CLOCK_RE = re.compile(r"(\d{1,2}:\d{2}:\d{2})\.(\d{1,2})(?=\s)")
 
 
-class _AscReader(can.ASCReader):
+def _asc_reader(text: TextIO) -> Iterable[can.Message]:
     """python-can's ASC reader taking a header time with one or two fraction digits as
     python-can's writer wrote it: milliseconds without their zero padding (``.1`` is 1 ms,
     not 100 ms; see :mod:`pywinch.logs.writer`)."""
+    base: Any = _can().ASCReader
 
-    @staticmethod
-    def _datetime_to_timestamp(datetime_string: str) -> float:
-        padded = _ASC_CLOCK_RE.sub(lambda m: f"{m[1]}.{int(m[2]):03d}", datetime_string)
-        return float(can.ASCReader._datetime_to_timestamp(padded))
+    class _AscReader(base):  # type: ignore[misc]
+        @staticmethod
+        def _datetime_to_timestamp(datetime_string: str) -> float:
+            padded = _ASC_CLOCK_RE.sub(lambda m: f"{m[1]}.{int(m[2]):03d}", datetime_string)
+            return float(base._datetime_to_timestamp(padded))
+
+    reader: Iterable[can.Message] = _AscReader(text, relative_timestamp=False)
+    return reader
 
 
 def _read_python_can(reader: Iterable[can.Message], path: Path) -> Iterator[LogEntry]:
@@ -431,7 +459,7 @@ def read_log(source: str | Path, stdin: TextIO | None = None) -> Iterator[LogEnt
     kind = detect_format(path)
     if kind == "blf":
         try:
-            reader = can.BLFReader(path)
+            reader = _can().BLFReader(path)
         except OSError:
             raise
         except Exception as exc:  # struct.error, BLFParseError, ValueError from its dates
@@ -453,7 +481,7 @@ def read_log(source: str | Path, stdin: TextIO | None = None) -> Iterator[LogEnt
         return
     with _open_text(path) as text:
         if kind == "asc":
-            yield from _read_python_can(_AscReader(text, relative_timestamp=False), path)
+            yield from _read_python_can(_asc_reader(text), path)
             return
         line = 0
         try:
