@@ -18,7 +18,8 @@ from typing import Any, TextIO
 from pywinch.cli._common import CliError, add_dbc_argument, check_log_path, print_json_record
 from pywinch.dbc import load_dbc
 from pywinch.decoding import FrameDecoder
-from pywinch.logs.reader import LogEntry, read_log
+from pywinch.decoding_bulk import BulkTextDecoder, TextBlock
+from pywinch.logs.reader import LogEntry, detect_format, read_log
 
 __all__ = ["add_parser", "run"]
 
@@ -55,6 +56,25 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     add_dbc_argument(parser)
     parser.set_defaults(func=run)
+
+
+def _records(
+    args: argparse.Namespace, decoder: FrameDecoder
+) -> Iterator[TextBlock | dict[str, Any] | None]:
+    """The log's records in order; a plain candump file printed as text takes the bulk
+    path (TextBlocks of frame lines, the other lines' records between them)."""
+    source = args.file
+    if source != "-" and not args.json and args.csv is None:
+        path = check_log_path(source)
+        try:
+            bulk = path.suffix.lower() != ".gz" and detect_format(path) == "candump"
+            if bulk:
+                yield from BulkTextDecoder(decoder).items(path)
+                return
+        except OSError as exc:
+            raise CliError(f"{source}: {exc.strerror or exc}") from exc
+    for entry in _entries(args):
+        yield decoder.record(entry)
 
 
 def _entries(args: argparse.Namespace) -> Iterator[LogEntry]:
@@ -119,10 +139,17 @@ def run(args: argparse.Namespace) -> int:
     # not a CAN log (an error, not a page of "malformed" lines and exit status 0).
     held: list[dict[str, Any]] | None = []
     try:
-        for entry in _entries(args):
-            rec = decoder.record(entry)
+        for rec in _records(args, decoder):
             if rec is None:
                 continue
+            if isinstance(rec, TextBlock):  # frame lines (at least one), already counted
+                if held is not None:
+                    pending, held = held, None
+                    for early in pending:
+                        _emit(args, decoder, early, out)
+                out.write(rec)
+                continue
+            assert isinstance(rec, dict)
             if held is not None:
                 if rec["type"] == "malformed" and len(held) < _HELD_LINES:
                     held.append(rec)

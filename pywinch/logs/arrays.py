@@ -20,7 +20,14 @@ import numpy.typing as npt
 
 from pywinch.logs.reader import CANDUMP_FRAMES_RE
 
-__all__ = ["FrameArrays", "candump_arrays", "frame_arrays", "frame_bytes"]
+__all__ = [
+    "CandumpLines",
+    "FrameArrays",
+    "candump_arrays",
+    "candump_lines",
+    "frame_arrays",
+    "frame_bytes",
+]
 
 
 @dataclass(frozen=True)
@@ -191,3 +198,106 @@ def _numpy_parse(buf: bytes | memoryview) -> FrameArrays | None:
 def frame_bytes(fa: FrameArrays, k: int) -> bytes:
     """The data of frame k."""
     return int(fa.payload[k]).to_bytes(8, "little")[: int(fa.length[k])]
+
+
+@dataclass(frozen=True)
+class CandumpLines:
+    """The lines of a block of candump text, each parsed by numpy where it can be.
+
+    ``ok[k]`` says line k is a classical 11-bit data frame ``(seconds.micros) iface
+    123#DATA`` (optional `` R``/`` T``) on the block's first such line's interface
+    ``channel``; its time, identifier, length and payload are then those of the frame
+    (exactly what :func:`pywinch.logs.reader.parse_candump_line` makes of it). Every other
+    line (another interface, another format, no frame at all) has ``ok`` False and is left
+    to the full parser. ``start`` and ``end``: each line's byte offsets (end at its ``\\n``).
+    """
+
+    ok: npt.NDArray[np.bool_]
+    start: npt.NDArray[np.int64]
+    end: npt.NDArray[np.int64]
+    channel: bytes
+    frames: FrameArrays
+
+
+def _first_in_line(
+    pos: npt.NDArray[np.intp], start: npt.NDArray[np.intp], nl: npt.NDArray[np.intp]
+) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+    """Per line: the first of the sorted positions ``pos`` in it, and how many there are."""
+    first = np.searchsorted(pos, start)
+    count = np.searchsorted(pos, nl) - first
+    return pos[np.minimum(first, len(pos) - 1)], count
+
+
+def candump_lines(buf: bytes | memoryview) -> CandumpLines:
+    """Parse a block of whole lines (it ends with ``\\n`` and holds no ``\\r``) line by line
+    with numpy: the checks of ``_numpy_parse``, per line instead of for the whole block."""
+    a = np.frombuffer(buf, dtype=np.uint8)
+    nl = np.flatnonzero(a == ord("\n"))
+    n = len(nl)
+    start = np.concatenate(([0], nl[:-1] + 1)).astype(np.intp)
+    close_all = np.flatnonzero(a == ord(")"))
+    hash_all = np.flatnonzero(a == ord("#"))
+    empty = np.zeros(n, dtype=np.float64), np.zeros(n, dtype=np.int64)
+    none = CandumpLines(
+        np.zeros(n, dtype=np.bool_), start.astype(np.int64), nl.astype(np.int64), b"",
+        FrameArrays(empty[0], empty[1], empty[1], np.zeros(n, dtype=np.uint64)),
+    )  # fmt: skip
+    if n == 0 or len(close_all) == 0 or len(hash_all) == 0:
+        return none
+    close, n_close = _first_in_line(close_all, start, nl)
+    hashes, n_hash = _first_in_line(hash_all, start, nl)
+    # windows[k + 20] is a[k : k + 20], padded at both ends: every index below stays inside.
+    padded = np.concatenate((_PAD, a, _PAD))
+    windows = np.lib.stride_tricks.sliding_window_view(padded, 20)
+
+    def at(pos: npt.NDArray[np.intp]) -> npt.NDArray[np.uint8]:
+        return padded[pos + 20]
+
+    ok = (n_close == 1) & (n_hash == 1) & (at(start) == ord("("))
+    ok &= (close > start) & (hashes > close) & (hashes < nl)
+    ok &= (at(close - 7) == ord(".")) & (at(hashes - 4) == ord(" "))
+    ok &= (at(close + 1) == ord(" ")) & (hashes - 4 > close + 2)
+    # The interface: printable ASCII without a space, all of it the first good line's.
+    outside = np.concatenate(([0], np.cumsum((a < 0x21) | (a > 0x7E))))
+    lo = np.clip(close + 2, 0, len(a))
+    hi = np.clip(hashes - 4, 0, len(a))
+    ok &= (outside[hi] - outside[lo]) == 0
+    width = close - 8 - start  # digits of the whole seconds
+    ok &= (width >= 1) & (width <= 12)
+    if not ok.any():
+        return none
+    first = int(np.argmax(ok))
+    channel = bytes(a[close[first] + 2 : hashes[first] - 4])
+    size = len(channel)
+    if size > 20:
+        return none
+    ok &= (hi - lo) == size
+    ok &= (windows[close + 22][:, :size] == np.frombuffer(channel, dtype=np.uint8)).all(axis=1)
+    stamp = windows[close]  # the 20 characters before ")": "…ssss.uuuuuu"
+    inside = np.arange(12)[None, :] < width[:, None]
+    digits = _DIGIT[stamp[:, 12:0:-1]]  # seconds, from the ones place leftwards
+    ok &= ~(inside & (digits < 0)).any(axis=1)
+    seconds = (np.where(inside & (digits >= 0), digits, 0) * _POW10).sum(axis=1)
+    micro_digits = _DIGIT[stamp[:, 14:20]]
+    ok &= (micro_digits >= 0).all(axis=1)
+    micros = seconds * 1_000_000 + (np.maximum(micro_digits, 0) * _POW10[5::-1]).sum(axis=1)
+    ok &= micros < (1 << 53)  # past the year 2255: micros / 1e6 would round twice
+    t = micros / 1e6  # exact integer / 1e6: correctly rounded, as float("s.uuuuuu")
+    ident = _HEX[windows[hashes + 17][:, :3]].astype(np.int64)
+    ok &= (ident >= 0).all(axis=1) & (ident[:, 0] <= 7)
+    frame_id = (ident[:, 0] << 8) | (ident[:, 1] << 4) | ident[:, 2]
+    direction = (at(nl - 2) == ord(" ")) & ((at(nl - 1) == ord("T")) | (at(nl - 1) == ord("R")))
+    end = np.where(direction, nl - 2, nl)
+    nibbles = end - hashes - 1
+    ok &= (nibbles >= 0) & (nibbles <= 16) & (nibbles % 2 == 0)
+    used = np.arange(16)[None, :] < nibbles[:, None]
+    hexes = _HEX[windows[hashes + 21][:, :16]]
+    ok &= ~(used & (hexes < 0)).any(axis=1)
+    hexes = np.where(used & (hexes >= 0), hexes, 0).astype(np.uint8)
+    octets = np.ascontiguousarray((hexes[:, 0::2] << 4) | hexes[:, 1::2])
+    payload = octets.view("<u8").ravel().astype(np.uint64)
+    length = np.clip(nibbles, 0, 16) // 2
+    return CandumpLines(
+        ok, start.astype(np.int64), nl.astype(np.int64), channel,
+        FrameArrays(t, frame_id.astype(np.int64), length.astype(np.int64), payload),
+    )  # fmt: skip

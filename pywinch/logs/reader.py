@@ -60,6 +60,7 @@ __all__ = [
     "FD_LENGTHS",
     "LogEntry",
     "LogFormatError",
+    "candump_entry",
     "check_log_path",
     "detect_format",
     "parse_candump_line",
@@ -340,23 +341,30 @@ def parse_candump_line(line: str) -> tuple[float | None, can.Message]:
     return _parse_long(fields)
 
 
+def candump_entry(number: int, raw: str, after_error: bool) -> tuple[LogEntry | None, bool]:
+    """Line ``number`` of candump text as a :class:`LogEntry` (None for a blank line, or an
+    ``-e`` explanation line after an error frame: ``after_error``), and whether the next
+    line follows an error frame. The one step of :func:`read_candump_lines`."""
+    if not raw.strip():
+        return None, after_error
+    if after_error and raw.startswith("\t"):
+        return None, after_error  # candump -e: the explanation of the error frame above
+    text = raw.rstrip("\r\n")
+    try:
+        timestamp, message = parse_candump_line(text)
+    except (LogFormatError, ValueError) as exc:
+        return LogEntry(line=number, message=None, problem=str(exc), text=text), False
+    entry = LogEntry(line=number, message=message, timestamp=timestamp, text=text)
+    return entry, bool(message.is_error_frame)
+
+
 def read_candump_lines(lines: Iterable[str], first_line: int = 1) -> Iterator[LogEntry]:
     """Parse candump text lines; blank lines and ``-e`` explanation lines are skipped."""
     after_error = False
     for number, raw in enumerate(lines, first_line):
-        if not raw.strip():
-            continue
-        if after_error and raw.startswith("\t"):
-            continue  # candump -e: the explanation of the error frame above
-        text = raw.rstrip("\r\n")
-        try:
-            timestamp, message = parse_candump_line(text)
-        except (LogFormatError, ValueError) as exc:
-            after_error = False
-            yield LogEntry(line=number, message=None, problem=str(exc), text=text)
-            continue
-        after_error = message.is_error_frame
-        yield LogEntry(line=number, message=message, timestamp=timestamp, text=text)
+        entry, after_error = candump_entry(number, raw, after_error)
+        if entry is not None:
+            yield entry
 
 
 def check_log_path(path: str | Path) -> Path:
