@@ -262,7 +262,8 @@ class BulkTextDecoder:
             return text, good
         channel = parsed.channel.decode()
         ok_ids = fa.frame_id[parsed.ok]
-        for frame_id in np.unique(ok_ids).tolist():
+        # (bincount, not np.unique: that imports numpy.ma, 20 ms of start-up)
+        for frame_id in np.flatnonzero(np.bincount(ok_ids)).tolist():
             plan = self._plan(frame_id, channel)
             if plan is None:
                 continue
