@@ -198,8 +198,9 @@ def _cli(*argv: str, stdin: str | None = None) -> tuple[int, str, str]:
 def test_the_command_prints_the_same_as_from_standard_input(tmp_path: Path) -> None:
     # standard input takes the frame-by-frame path; malformed lines first are held and
     # printed before the first frame, as before.
-    lines = ["garbage one", "garbage two", *_MIXED, *_MIXED]
+    lines = ["garbage one", "garbage two", *(_MIXED * 250)]
     log = _write(tmp_path / "cli.log", lines)
+    assert log.stat().st_size >= 1 << 18  # large enough for the bulk path
     from_file = _cli("decode", str(log))
     from_stdin = _cli("decode", "-", stdin=log.read_text())
     assert from_file == from_stdin

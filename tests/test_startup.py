@@ -69,6 +69,8 @@ def test_decode_and_replay_of_a_small_log_import_no_scipy_signal_stats_or_matplo
     mods = _modules_after([command, str(log)])
     assert f"pywinch.cli.{command}" in mods  # the command ran
     assert not _heavy(mods, ("scipy.signal", "scipy.stats", "matplotlib"))
+    if command == "decode":  # a small log is decoded frame by frame: numpy is not needed
+        assert not _heavy(mods, ("numpy", "scipy"))
     assert not [m for m in mods if m.startswith(("scipy.signal.", "scipy.stats."))
                 and m != "scipy.signal._sigtools"]  # fmt: skip
 

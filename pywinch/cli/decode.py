@@ -18,7 +18,6 @@ from typing import Any, TextIO
 from pywinch.cli._common import CliError, add_dbc_argument, check_log_path, print_json_record
 from pywinch.dbc import load_dbc
 from pywinch.decoding import FrameDecoder
-from pywinch.decoding_bulk import BulkTextDecoder, TextBlock
 from pywinch.logs.reader import LogEntry, detect_format, read_log
 
 __all__ = ["add_parser", "run"]
@@ -58,17 +57,24 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     parser.set_defaults(func=run)
 
 
+#: Files from this size on are decoded in bulk; below it (some 8,000 lines) the frame path
+#: is as fast as importing numpy, which the frame path does not need.
+_BULK_BYTES = 1 << 18
+
+
 def _records(
     args: argparse.Namespace, decoder: FrameDecoder
-) -> Iterator[TextBlock | dict[str, Any] | None]:
+) -> Iterator[str | dict[str, Any] | None]:
     """The log's records in order; a plain candump file printed as text takes the bulk
-    path (TextBlocks of frame lines, the other lines' records between them)."""
+    path (blocks of frame lines as one str, the other lines' records between them)."""
     source = args.file
     if source != "-" and not args.json and args.csv is None:
         path = check_log_path(source)
         try:
-            bulk = path.suffix.lower() != ".gz" and detect_format(path) == "candump"
-            if bulk:
+            bulk = path.suffix.lower() != ".gz" and path.stat().st_size >= _BULK_BYTES
+            if bulk and detect_format(path) == "candump":
+                from pywinch.decoding_bulk import BulkTextDecoder
+
                 yield from BulkTextDecoder(decoder).items(path)
                 return
         except OSError as exc:
@@ -142,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
         for rec in _records(args, decoder):
             if rec is None:
                 continue
-            if isinstance(rec, TextBlock):  # frame lines (at least one), already counted
+            if isinstance(rec, str):  # a TextBlock: frame lines (at least one), counted
                 if held is not None:
                     pending, held = held, None
                     for early in pending:
