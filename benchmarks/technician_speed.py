@@ -18,7 +18,7 @@ Goals (issue 15): decode >= 2x cantools decode; replay >= 20x; start-up <= 0.3 s
 replay's max RSS <= 300 MB.
 
 Usage: .venv/bin/python benchmarks/technician_speed.py [--seconds 3600] [--log FILE]
-       [--keep DIR] [--repeat 10]
+       [--keep DIR] [--repeat 10] [--skip-peer] [--startup-only]
 """
 
 from __future__ import annotations
@@ -90,6 +90,7 @@ def main() -> int:
     ap.add_argument("--keep", type=Path, default=None, help="keep the log in this directory")
     ap.add_argument("--repeat", type=int, default=10, help="start-up runs (default 10)")
     ap.add_argument("--skip-peer", action="store_true", help="no cantools decode of the log")
+    ap.add_argument("--startup-only", action="store_true", help="only the start-up figures")
     args = ap.parse_args()
     py = sys.executable
     dbc = str(default_dbc_path())
@@ -119,6 +120,8 @@ def main() -> int:
             med, low, cpu = _startup(cmd, args.repeat, stdin)
             print(f"  {name:<30} {med:6.3f} s  (min {low:.3f} s, CPU {cpu:.3f} s)")
 
+        if args.startup_only:
+            return 0
         runs = {
             "cantools decode (peer)": ([py, "-m", "cantools", "decode", "--single-line", dbc],
                                        log),
