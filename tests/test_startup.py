@@ -104,3 +104,22 @@ def test_a_filter_not_in_the_table_is_designed_by_scipy() -> None:
     assert np.array_equal(filt.denominator, ref_den)
     assert all(np.array_equal(filt.numerators[k], ref_nums[k]) for k in range(3))
     assert np.array_equal(filt.initial_state(1, -3.0), ref_zis[1] * -3.0)
+
+
+def test_the_filter_bank_is_lfilter_bit_for_bit() -> None:
+    from scipy import signal
+
+    from pywinch.diagnosis.filters import FilterBank
+
+    rng = np.random.default_rng(3)
+    u = np.cumsum(rng.normal(size=700))
+    for tau in sorted({g.tau for g in GENERATORS.values()}):
+        filt = DerivativeFilter(tau, 0.001)
+        bank = FilterBank(filt)
+        for order in range(3):
+            b, a = filt.numerators[order], filt.denominator
+            zi = signal.lfilter_zi(b, a) * u[0]
+            first, zf = signal.lfilter(b, a, u[:300], zi=zi)
+            second, _ = signal.lfilter(b, a, u[300:], zi=zf)
+            got = np.concatenate([bank.apply("u", order, u[:300]), bank.apply("u", order, u[300:])])
+            assert np.array_equal(got, np.concatenate([first, second]))
