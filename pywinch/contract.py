@@ -22,6 +22,7 @@ __all__ = [
     "COUNTER_BITS",
     "FRAME_IDS",
     "GW_SENSORS_LOST_BITS",
+    "INTEG_STREAMS_BITS",
     "SENDERS",
     "SENSOR_MESSAGES",
     "SIGNALS",
@@ -30,12 +31,15 @@ __all__ = [
     "AlarmSeverity",
     "CmdProfile",
     "CmdRun",
+    "DiagFault",
+    "DiagIsolation",
     "DriveProfile",
     "DriveState",
     "FiFault",
     "FiMode",
     "FiShape",
     "GwState",
+    "IntegCondition",
     "Message",
     "Node",
     "Signal",
@@ -60,6 +64,7 @@ class Message(StrEnum):
     HIL_COMMAND = "HIL_Command"
     GW_ALARM = "GW_Alarm"
     GW_ACK = "GW_Ack"
+    GW_DIAGNOSIS = "GW_Diagnosis"
     DRIVE_CURRENTS = "Drive_Currents"
     DRIVE_VOLTAGES = "Drive_Voltages"
     DRIVE_ROTOR_ENCODER = "Drive_RotorEncoder"
@@ -69,6 +74,7 @@ class Message(StrEnum):
     DEPTH_PAYLOAD = "Depth_Payload"
     DRIVE_STATUS = "Drive_Status"
     GW_STATUS = "GW_Status"
+    GW_INTEGRITY = "GW_Integrity"
     HIL_FAULT_INJECT = "HIL_FaultInject"
     HIL_PLANT_STATS = "HIL_PlantStats"
 
@@ -95,6 +101,51 @@ class Signal(StrEnum):
     alarm_acks_refused = "alarm_acks_refused"
     ack_mask = "ack_mask"
     ack_counter = "ack_counter"
+    diag_fault = "diag_fault"
+    diag_counter = "diag_counter"
+    diag_isolation = "diag_isolation"
+    diag_estimated = "diag_estimated"
+    diag_confidence = "diag_confidence"
+    diag_latched = "diag_latched"
+    diag_f1_value = "diag_f1_value"
+    diag_f2_value = "diag_f2_value"
+    diag_f3_value = "diag_f3_value"
+    diag_f4_value = "diag_f4_value"
+    diag_f6_value = "diag_f6_value"
+    diag_f7_value = "diag_f7_value"
+    diag_f8_value = "diag_f8_value"
+    diag_f9_value = "diag_f9_value"
+    diag_f10_value = "diag_f10_value"
+    diag_f11_value = "diag_f11_value"
+    diag_f12_value = "diag_f12_value"
+    diag_f13_value = "diag_f13_value"
+    diag_f15_value = "diag_f15_value"
+    diag_f1_sigma2 = "diag_f1_sigma2"
+    diag_f2_sigma2 = "diag_f2_sigma2"
+    diag_f3_sigma2 = "diag_f3_sigma2"
+    diag_f4_sigma2 = "diag_f4_sigma2"
+    diag_f6_sigma2 = "diag_f6_sigma2"
+    diag_f7_sigma2 = "diag_f7_sigma2"
+    diag_f8_sigma2 = "diag_f8_sigma2"
+    diag_f9_sigma2 = "diag_f9_sigma2"
+    diag_f10_sigma2 = "diag_f10_sigma2"
+    diag_f11_sigma2 = "diag_f11_sigma2"
+    diag_f12_sigma2 = "diag_f12_sigma2"
+    diag_f13_sigma2 = "diag_f13_sigma2"
+    diag_f15_sigma2 = "diag_f15_sigma2"
+    diag_f1_trend = "diag_f1_trend"
+    diag_f2_trend = "diag_f2_trend"
+    diag_f3_trend = "diag_f3_trend"
+    diag_f4_trend = "diag_f4_trend"
+    diag_f6_trend = "diag_f6_trend"
+    diag_f7_trend = "diag_f7_trend"
+    diag_f8_trend = "diag_f8_trend"
+    diag_f9_trend = "diag_f9_trend"
+    diag_f10_trend = "diag_f10_trend"
+    diag_f11_trend = "diag_f11_trend"
+    diag_f12_trend = "diag_f12_trend"
+    diag_f13_trend = "diag_f13_trend"
+    diag_f15_trend = "diag_f15_trend"
     i_a = "i_a"
     i_b = "i_b"
     i_c = "i_c"
@@ -128,6 +179,19 @@ class Signal(StrEnum):
     gw_residuals_suspended = "gw_residuals_suspended"
     gw_frames_lost = "gw_frames_lost"
     gw_frames_invalid = "gw_frames_invalid"
+    integ_counter = "integ_counter"
+    integ_page = "integ_page"
+    integ_active = "integ_active"
+    integ_condition = "integ_condition"
+    integ_streams = "integ_streams"
+    integ_gaps = "integ_gaps"
+    integ_duplicates = "integ_duplicates"
+    integ_counter_jumps = "integ_counter_jumps"
+    integ_samples_lost = "integ_samples_lost"
+    integ_bad_timestamps = "integ_bad_timestamps"
+    integ_time_jumps = "integ_time_jumps"
+    integ_segments = "integ_segments"
+    integ_sensors_lost = "integ_sensors_lost"
     fi_fault = "fi_fault"
     fi_mode = "fi_mode"
     fi_shape = "fi_shape"
@@ -192,6 +256,37 @@ class AlarmIsolation(IntEnum):
     sensor_lost = 4
 
 
+class DiagFault(IntEnum):
+    """VAL_ of GW_Diagnosis.diag_fault."""
+
+    none = 0
+    f1 = 1
+    f2 = 2
+    f3 = 3
+    f4 = 4
+    f5 = 5
+    f6 = 6
+    f7 = 7
+    f8 = 8
+    f9 = 9
+    f10 = 10
+    f11 = 11
+    f12 = 12
+    f13 = 13
+    f14 = 14
+    f15 = 15
+
+
+class DiagIsolation(IntEnum):
+    """VAL_ of GW_Diagnosis.diag_isolation."""
+
+    no_fault = 0
+    isolated = 1
+    fault_group = 2
+    unexplained = 3
+    sensor_lost = 4
+
+
 class DriveState(IntEnum):
     """VAL_ of Drive_Status.drive_state."""
 
@@ -220,6 +315,21 @@ class GwState(IntEnum):
     running = 1
     degraded = 2
     config_error = 3
+
+
+class IntegCondition(IntEnum):
+    """VAL_ of GW_Integrity.integ_condition."""
+
+    none = 0
+    bus_gap = 1
+    tick_gap = 2
+    log_segment = 3
+    time_jump = 4
+    bad_timestamp = 5
+    duplicates = 6
+    counter_jump = 7
+    sensor_lost = 8
+    bus_trouble = 9
 
 
 class FiFault(IntEnum):
@@ -263,6 +373,7 @@ FRAME_IDS: Final[dict[Message, int]] = {
     Message.HIL_COMMAND: 0x010,
     Message.GW_ALARM: 0x020,
     Message.GW_ACK: 0x021,
+    Message.GW_DIAGNOSIS: 0x022,
     Message.DRIVE_CURRENTS: 0x100,
     Message.DRIVE_VOLTAGES: 0x101,
     Message.DRIVE_ROTOR_ENCODER: 0x102,
@@ -272,6 +383,7 @@ FRAME_IDS: Final[dict[Message, int]] = {
     Message.DEPTH_PAYLOAD: 0x130,
     Message.DRIVE_STATUS: 0x300,
     Message.GW_STATUS: 0x310,
+    Message.GW_INTEGRITY: 0x311,
     Message.HIL_FAULT_INJECT: 0x400,
     Message.HIL_PLANT_STATS: 0x7F0,
 }
@@ -280,6 +392,7 @@ SENDERS: Final[dict[Message, Node]] = {
     Message.HIL_COMMAND: Node.HIL,
     Message.GW_ALARM: Node.GATEWAY,
     Message.GW_ACK: Node.HIL,
+    Message.GW_DIAGNOSIS: Node.GATEWAY,
     Message.DRIVE_CURRENTS: Node.DRIVE,
     Message.DRIVE_VOLTAGES: Node.DRIVE,
     Message.DRIVE_ROTOR_ENCODER: Node.DRIVE,
@@ -289,6 +402,7 @@ SENDERS: Final[dict[Message, Node]] = {
     Message.DEPTH_PAYLOAD: Node.DEPTH_SENSOR,
     Message.DRIVE_STATUS: Node.DRIVE,
     Message.GW_STATUS: Node.GATEWAY,
+    Message.GW_INTEGRITY: Node.GATEWAY,
     Message.HIL_FAULT_INJECT: Node.HIL,
     Message.HIL_PLANT_STATS: Node.HIL,
 }
@@ -318,6 +432,53 @@ SIGNALS: Final[dict[Message, tuple[Signal, ...]]] = {
     Message.GW_ACK: (
         Signal.ack_mask,
         Signal.ack_counter,
+    ),
+    Message.GW_DIAGNOSIS: (
+        Signal.diag_fault,
+        Signal.diag_counter,
+        Signal.diag_isolation,
+        Signal.diag_estimated,
+        Signal.diag_confidence,
+        Signal.diag_latched,
+        Signal.diag_f1_value,
+        Signal.diag_f2_value,
+        Signal.diag_f3_value,
+        Signal.diag_f4_value,
+        Signal.diag_f6_value,
+        Signal.diag_f7_value,
+        Signal.diag_f8_value,
+        Signal.diag_f9_value,
+        Signal.diag_f10_value,
+        Signal.diag_f11_value,
+        Signal.diag_f12_value,
+        Signal.diag_f13_value,
+        Signal.diag_f15_value,
+        Signal.diag_f1_sigma2,
+        Signal.diag_f2_sigma2,
+        Signal.diag_f3_sigma2,
+        Signal.diag_f4_sigma2,
+        Signal.diag_f6_sigma2,
+        Signal.diag_f7_sigma2,
+        Signal.diag_f8_sigma2,
+        Signal.diag_f9_sigma2,
+        Signal.diag_f10_sigma2,
+        Signal.diag_f11_sigma2,
+        Signal.diag_f12_sigma2,
+        Signal.diag_f13_sigma2,
+        Signal.diag_f15_sigma2,
+        Signal.diag_f1_trend,
+        Signal.diag_f2_trend,
+        Signal.diag_f3_trend,
+        Signal.diag_f4_trend,
+        Signal.diag_f6_trend,
+        Signal.diag_f7_trend,
+        Signal.diag_f8_trend,
+        Signal.diag_f9_trend,
+        Signal.diag_f10_trend,
+        Signal.diag_f11_trend,
+        Signal.diag_f12_trend,
+        Signal.diag_f13_trend,
+        Signal.diag_f15_trend,
     ),
     Message.DRIVE_CURRENTS: (
         Signal.i_a,
@@ -370,6 +531,21 @@ SIGNALS: Final[dict[Message, tuple[Signal, ...]]] = {
         Signal.gw_frames_lost,
         Signal.gw_frames_invalid,
     ),
+    Message.GW_INTEGRITY: (
+        Signal.integ_counter,
+        Signal.integ_page,
+        Signal.integ_active,
+        Signal.integ_condition,
+        Signal.integ_streams,
+        Signal.integ_gaps,
+        Signal.integ_duplicates,
+        Signal.integ_counter_jumps,
+        Signal.integ_samples_lost,
+        Signal.integ_bad_timestamps,
+        Signal.integ_time_jumps,
+        Signal.integ_segments,
+        Signal.integ_sensors_lost,
+    ),
     Message.HIL_FAULT_INJECT: (
         Signal.fi_fault,
         Signal.fi_mode,
@@ -404,6 +580,7 @@ COUNTERS: Final[dict[Message, Signal]] = {
     Message.HIL_COMMAND: Signal.cmd_counter,
     Message.GW_ALARM: Signal.alarm_counter,
     Message.GW_ACK: Signal.ack_counter,
+    Message.GW_DIAGNOSIS: Signal.diag_counter,
     Message.DRIVE_CURRENTS: Signal.currents_counter,
     Message.DRIVE_VOLTAGES: Signal.voltages_counter,
     Message.DRIVE_ROTOR_ENCODER: Signal.rotor_counter,
@@ -413,12 +590,14 @@ COUNTERS: Final[dict[Message, Signal]] = {
     Message.DEPTH_PAYLOAD: Signal.depth_counter,
     Message.DRIVE_STATUS: Signal.drive_counter,
     Message.GW_STATUS: Signal.gw_counter,
+    Message.GW_INTEGRITY: Signal.integ_counter,
 }
 #: Width in bits of each rolling counter (it wraps at 2**bits).
 COUNTER_BITS: Final[dict[Message, int]] = {
     Message.HIL_COMMAND: 4,
     Message.GW_ALARM: 4,
     Message.GW_ACK: 4,
+    Message.GW_DIAGNOSIS: 4,
     Message.DRIVE_CURRENTS: 8,
     Message.DRIVE_VOLTAGES: 8,
     Message.DRIVE_ROTOR_ENCODER: 8,
@@ -428,6 +607,7 @@ COUNTER_BITS: Final[dict[Message, int]] = {
     Message.DEPTH_PAYLOAD: 8,
     Message.DRIVE_STATUS: 4,
     Message.GW_STATUS: 4,
+    Message.GW_INTEGRITY: 4,
 }
 #: The VAL_ table of each signal that has one.
 VALUE_TABLES: Final[dict[Signal, type[IntEnum]]] = {
@@ -435,9 +615,12 @@ VALUE_TABLES: Final[dict[Signal, type[IntEnum]]] = {
     Signal.cmd_profile: CmdProfile,
     Signal.alarm_severity: AlarmSeverity,
     Signal.alarm_isolation: AlarmIsolation,
+    Signal.diag_fault: DiagFault,
+    Signal.diag_isolation: DiagIsolation,
     Signal.drive_state: DriveState,
     Signal.drive_profile: DriveProfile,
     Signal.gw_state: GwState,
+    Signal.integ_condition: IntegCondition,
     Signal.fi_fault: FiFault,
     Signal.fi_mode: FiMode,
     Signal.fi_shape: FiShape,
@@ -445,6 +628,15 @@ VALUE_TABLES: Final[dict[Signal, type[IntEnum]]] = {
 #: Bit-mask signals with a BitNames attribute: the name of bit k at index k.
 BIT_NAMES: Final[dict[Signal, tuple[str, ...]]] = {
     Signal.gw_sensors_lost: (
+        "Drive_Currents",
+        "Drive_Voltages",
+        "Drive_RotorEncoder",
+        "DrumEncoder_Position",
+        "Bearing1_Displacement",
+        "Bearing2_Displacement",
+        "Depth_Payload",
+    ),
+    Signal.integ_streams: (
         "Drive_Currents",
         "Drive_Voltages",
         "Drive_RotorEncoder",
@@ -466,3 +658,13 @@ GW_SENSORS_LOST_BITS: Final[tuple[Message, ...]] = (
 )
 #: The periodic sensor messages, in the bit order of GW_Status.gw_sensors_lost.
 SENSOR_MESSAGES: Final[tuple[Message, ...]] = GW_SENSORS_LOST_BITS
+#: The messages of integ_streams's bits, bit 0 first.
+INTEG_STREAMS_BITS: Final[tuple[Message, ...]] = (
+    Message.DRIVE_CURRENTS,
+    Message.DRIVE_VOLTAGES,
+    Message.DRIVE_ROTOR_ENCODER,
+    Message.DRUM_ENCODER_POSITION,
+    Message.BEARING1_DISPLACEMENT,
+    Message.BEARING2_DISPLACEMENT,
+    Message.DEPTH_PAYLOAD,
+)
