@@ -17,6 +17,11 @@
   GW_Alarm (severity warning) and in GW_Status.gw_sensors_lost; only the residuals that need
   it are suspended.
 - GW_Status is the heartbeat, always sent at its cycle time.
+- GW_Diagnosis (gateway_frames.py) carries the latched alarm's leading candidate, its
+  confidence, the isolation state and the leader's size estimate: every cycle while an
+  alarm is latched, at once when the leader, the isolation state or the latch changes, and
+  once with diag_latched = 0 after an acknowledge. GW_Integrity carries the latest
+  stream-integrity condition (``note_condition``) and the counts, every cycle.
 All frames are encoded with cantools from the DBC.
 
 The alarm stage sees only what it is handed: the isolation and sensor events (``update``),
@@ -39,6 +44,12 @@ from pywinch.dbc import SENSOR_MESSAGES, cycle_time_s
 from pywinch.diagnosis.assembly import SensorEvent
 from pywinch.diagnosis.decoder import decode_numbers
 from pywinch.diagnosis.design import DiagnosisDesign
+from pywinch.diagnosis.gateway_frames import (
+    DiagnosisFrames,
+    IntegrityFrames,
+    OutFrame,
+    diagnosis_key,
+)
 from pywinch.diagnosis.isolation import (
     ISOLATED,
     NO_FAULT,
@@ -53,15 +64,6 @@ __all__ = ["AckPolicy", "AckStats", "AlarmEvent", "AlarmManager", "OutFrame"]
 SEVERITY_WARNING, SEVERITY_ALARM = int(AlarmSeverity.warning), int(AlarmSeverity.alarm)
 #: The event of a sensor lost: the alarm_isolation outcome of that name.
 SENSOR_LOST_EVENT = AlarmIsolation.sensor_lost.name
-
-
-@dataclass(frozen=True)
-class OutFrame:
-    """A frame the gateway sends."""
-
-    frame_id: int
-    data: bytes
-    name: str
 
 
 @dataclass(frozen=True)
@@ -137,6 +139,14 @@ class AlarmManager:
         self.ack_msg = db.get_message_by_name(Message.GW_ACK)
         self.alarm_period = cycle_time_s(self.alarm_msg) or 0.1
         self.status_period = cycle_time_s(self.status_msg) or 0.1
+        self.diagnosis = DiagnosisFrames(db)
+        self.integrity = IntegrityFrames(db)
+        dmsg, imsg = self.diagnosis.message, self.integrity.message
+        self.diagnosis_period = (cycle_time_s(dmsg) if dmsg is not None else None) or 0.1
+        self.integrity_period = (cycle_time_s(imsg) if imsg is not None else None) or 0.1
+        self._next_diagnosis: float | None = None
+        self._next_integrity: float | None = None
+        self._diagnosis_sent: tuple[int, int, bool] | None = None  # diagnosis_key of the last
         self.latched = False
         self.acknowledged = False
         self.isolation = Isolation(NO_FAULT, (), ())
@@ -191,6 +201,7 @@ class AlarmManager:
             self.acknowledged = False
             self.isolation = ev.isolation
             self._next_alarm = now  # send at once
+            self._next_diagnosis = now
             fired = tuple(r for r in self.residuals if r in ev.fired)
             new.append(AlarmEvent(ev.time, kind, fired, ev.isolation))
             if not raised:
@@ -212,6 +223,7 @@ class AlarmManager:
             stream = sensor.stream
             if sensor.lost:
                 self._lost_seen.add(stream)
+                self.integrity.note(sensor.time, SENSOR_LOST_EVENT, (stream,))
                 lost = Isolation(SENSOR_LOST, (), ())
                 new.append(AlarmEvent(sensor.time, SENSOR_LOST_EVENT, (), lost, (stream,)))
                 if not self.latched:
@@ -299,6 +311,9 @@ class AlarmManager:
         # The frame that shows the acknowledge goes out at once, before anything re-latches.
         status = self.status()
         self._pending.append(self.alarm_frame(status))
+        if self.diagnosis.message is not None:
+            self._pending.append(self.diagnosis.frame(self.isolation, latched=False))
+            self._diagnosis_sent = diagnosis_key(self.isolation, False)
         self.acknowledged = False
         event = AlarmEvent(now, "acknowledged", tuple(sorted(status.fired)), self.isolation)
         self.events.append(event)
@@ -342,11 +357,7 @@ class AlarmManager:
         """GW_Status, the heartbeat (``status``: the snapshot, default taken now)."""
         st = status if status is not None else self.status()
         lost = st.lost_streams
-        state = (
-            GwState.degraded
-            if lost or st.degraded or st.bus_trouble is not None
-            else GwState.running
-        )
+        state = GwState.degraded if self.degraded(st) else GwState.running
         values: dict[str, int] = {
             Signal.gw_counter: self._status_counter,
             Signal.gw_state: state,
@@ -357,6 +368,34 @@ class AlarmManager:
         }
         self._status_counter = (self._status_counter + 1) % 16
         return OutFrame(self.status_msg.frame_id, self.status_msg.encode(values), Message.GW_STATUS)
+
+    def note_condition(self, time: float, kind: str, streams: Sequence[str] = ()) -> None:
+        """A stream-integrity condition (an integrity event's kind, ``bus_gap`` of the live
+        bus, ``bus_trouble``): the latest one GW_Integrity reports."""
+        self.integrity.note(time, kind, streams)
+
+    def diagnosis_isolation(self, status: DiagnosisStatus) -> Isolation:
+        """The latched alarm's isolation with the freshest ranking: the diagnoser's own
+        (``status``) while it is the same isolation (its leader, confidence and estimate
+        follow every ranking, not only the ones that change the isolation)."""
+        return status.isolation if status.isolation == self.isolation else self.isolation
+
+    def diagnosis_frame(self, status: DiagnosisStatus | None = None) -> OutFrame:
+        """GW_Diagnosis for the current state (``status``: the snapshot, default taken now)."""
+        st = status if status is not None else self.status()
+        iso = self.diagnosis_isolation(st)
+        self._diagnosis_sent = diagnosis_key(iso, self.latched)
+        return self.diagnosis.frame(iso, self.latched)
+
+    def degraded(self, status: DiagnosisStatus) -> bool:
+        """GW_Status's ``degraded``: a stream lost, a bus-level condition being recovered
+        from, or trouble on the live bus."""
+        return bool(status.lost_streams or status.degraded or status.bus_trouble is not None)
+
+    def integrity_frame(self, status: DiagnosisStatus | None = None) -> OutFrame:
+        """GW_Integrity, the next page (``status``: the snapshot, default taken now)."""
+        st = status if status is not None else self.status()
+        return self.integrity.frame(st, self.degraded(st))
 
     def due(self, now: float) -> list[OutFrame]:
         """Frames due at ``now``: GW_Status every cycle, GW_Alarm while active."""
@@ -374,6 +413,20 @@ class AlarmManager:
         if active and (self._next_alarm is None or now >= self._next_alarm):
             out.append(self.alarm_frame(status))
             self._next_alarm = now + self.alarm_period
+        if self.latched and self.diagnosis.message is not None:
+            status = status if status is not None else self.status()
+            changed = diagnosis_key(self.diagnosis_isolation(status), True) != self._diagnosis_sent
+            if changed or self._next_diagnosis is None or now >= self._next_diagnosis:
+                out.append(self.diagnosis_frame(status))
+                self._next_diagnosis = now + self.diagnosis_period
+        if self.integrity.message is not None and (
+            self._next_integrity is None or now >= self._next_integrity
+        ):
+            status = status if status is not None else self.status()
+            out.append(self.integrity_frame(status))
+            self._next_integrity = (self._next_integrity or now) + self.integrity_period
+            if self._next_integrity <= now:
+                self._next_integrity = now + self.integrity_period
         return out
 
     @property

@@ -42,6 +42,22 @@ class Estimate:
     absolute: float | None = None  # nominal + θ for NOMINAL faults (θ's unit)
     absolute_unit: str = ""
     estimated: bool = True
+    report_scale: float = 1.0  # value = θ · report_scale (θ in the table's unit)
+
+    @property
+    def theta(self) -> float:
+        """The estimate θ̂ in the fault's own unit (the table's: Ω, A, rad, µm, m, …)."""
+        return self.value / self.report_scale
+
+    @property
+    def theta_two_sigma(self) -> float:
+        """2σ of :attr:`theta`."""
+        return self.two_sigma / self.report_scale
+
+    @property
+    def theta_trend(self) -> float:
+        """d(θ)/dt per minute, in the fault's own unit."""
+        return self.trend_per_min / self.report_scale
 
     def text(self) -> str:
         """One line for the timeline, e.g. ``f1: ΔR_s 10.4 ± 0.1 Ω (R_s 15.6 Ω)``."""
@@ -64,7 +80,10 @@ def estimate(
     scale = fs.report_scale
     if fs.model == "feature" or fit.theta.size == 0:
         nan = math.nan
-        return Estimate(fit.fault, fs.quantity, fs.report_unit, nan, nan, nan, nan, estimated=False)
+        unit = fs.report_unit
+        return Estimate(
+            fit.fault, fs.quantity, unit, nan, nan, nan, nan, estimated=False, report_scale=scale
+        )
     n = 2 if fs.model == "phase" else 1
     has_trend = fit.theta.size >= 2 * n
     th0 = fit.theta[:n]
@@ -99,4 +118,5 @@ def estimate(
         2.0 * math.sqrt(max(rate_var, 0.0)) * 60.0 * scale,
         absolute,
         fs.unit,
+        report_scale=scale,
     )

@@ -106,6 +106,7 @@ class IntegrityStats:
     dropped: int = 0  # frames never handed to the assembler (bad time, copies)
     copies: int = 0  # of them copies (duplicated or replayed frames)
     segments: int = 1  # the log's / the bus's continuous segments so far
+    samples_lost: int = 0  # drive ticks that fell into bus and tick gaps (never assembled)
 
 
 # A frame handed on: (timestamp, identifier, data, action for the assembler)
@@ -195,6 +196,8 @@ class StreamIntegrity:
         self.stall = STALL / time_scale
         # the drive's messages: their ticks are the samples (``clock``: its frames)
         self.clock_ids = frozenset(i for i, tr in self.tracks.items() if tr.name in clock)
+        # the drive's tick on the timestamps' clock (the samples lost in a gap)
+        self.tick = min((self.tracks[i].cycle for i in self.clock_ids), default=0.001 / time_scale)
         self.last_clock = -math.inf
         self.clock: float | None = None  # the latest timestamp taken
         self.last_sensor: float | None = None  # the latest sensor frame taken
@@ -347,6 +350,7 @@ class StreamIntegrity:
                     self._event(t, "time_jump", (), f"+{quiet:.6g} s, counters going on")
             else:
                 self._segment(t, "bus_gap", f"every node silent {quiet:.6g} s")
+                self._lost_ticks(quiet)
                 action = SEGMENT
         elif frame_id in self.clock_ids and track.next is not None and counter != track.next:
             # The drive's ticks are the samples: a hole in them (silent, or a counter jump
@@ -356,6 +360,7 @@ class StreamIntegrity:
             own = (t - track.last_time) / track.cycle  # its own silence, in frames
             if quiet > self.gap:
                 self._segment(t, "tick_gap", f"the drive (the sample clock) silent {quiet:.6g} s")
+                self._lost_ticks(quiet)
                 action = SEGMENT
             elif ahead < track.modulus // 2 and ahead > own + JITTER:
                 if track.counter_mask >> (8 * len(data)):
@@ -376,6 +381,7 @@ class StreamIntegrity:
                 else:
                     detail = f"the drive (the sample clock) counter +{ahead}"
                 self._segment(t, "tick_gap", detail, keep_offsets=True)
+                self.stats.samples_lost += 1 if alone else ahead  # the hole in the grid
                 action = SEGMENT
                 if alone:
                     track.offset = (track.offset + jump) % track.modulus
@@ -434,6 +440,10 @@ class StreamIntegrity:
             track.forget_counting(keep_offsets)
         self.clock = t
         self.last_sensor = None
+
+    def _lost_ticks(self, quiet: float) -> None:
+        """The drive ticks a silence of ``quiet`` seconds between two frames left out."""
+        self.stats.samples_lost += max(0, round(quiet / self.tick) - 1)
 
     def _drop_time(self, t: float, detail: str) -> None:
         self.stats.dropped += 1

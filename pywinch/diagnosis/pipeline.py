@@ -122,6 +122,7 @@ class DiagnosisStatus:
     integrity: Mapping[str, int] = field(default_factory=dict)
     frames_dropped: int = 0
     segments: int = 1
+    samples_lost: int = 0  # drive samples that fell into the integrity stage's gaps (LOST)
     degraded: bool = False
     bus_trouble: str | None = None  # live: what is wrong with the bus now (None: nothing)
     rx_dropped: int = 0  # live: frames the receive queue dropped (SO_RXQ_OVFL)
@@ -514,6 +515,7 @@ class Diagnoser:
             integrity=dict(self.integrity.stats.events),
             frames_dropped=self.integrity.stats.dropped,
             segments=self.integrity.stats.segments,
+            samples_lost=self.integrity.stats.samples_lost,
             degraded=self._degraded(asm.now, det),
             bus_trouble=self.bus_trouble,
             rx_dropped=self.rx_dropped,

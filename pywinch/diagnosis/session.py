@@ -17,7 +17,7 @@ from collections import Counter, deque
 
 from cantools.database.can import Database
 
-from pywinch.contract import Message
+from pywinch.contract import IntegCondition, Message
 from pywinch.diagnosis.alarms import AlarmEvent, AlarmManager, OutFrame
 from pywinch.diagnosis.design import Calibration, DiagnosisDesign
 from pywinch.diagnosis.features import FeatureCalibration, load_feature_calibration
@@ -128,10 +128,10 @@ class DiagnosisSession:
     def update(self, now: float) -> list[AlarmEvent]:
         """Hand the diagnoser's new isolation and sensor events to the alarm manager (after
         samples were run outside ``step``: the offline fast path); the new alarm events."""
-        integrity = [
-            AlarmEvent(ev.time, ev.kind, (), self.alarms.isolation, ev.streams)
-            for ev in self.diag.take_integrity_events()
-        ]
+        integrity: list[AlarmEvent] = []
+        for ev in self.diag.take_integrity_events():
+            self.alarms.note_condition(ev.time, ev.kind, ev.streams)  # GW_Integrity
+            integrity.append(AlarmEvent(ev.time, ev.kind, (), self.alarms.isolation, ev.streams))
         self.alarms.events.extend(integrity)
         isolations, sensors = self.diag.take_events()
         return integrity + self.alarms.update(now, isolations, sensors)
@@ -159,11 +159,14 @@ class DiagnosisSession:
             return []
         _, events = self.step()  # the samples before the gap run as they were
         self.diag.bus_gap(max(0, round(ticks) - 1))
+        self.alarms.note_condition(end, IntegCondition.bus_gap.name)  # GW_Integrity: the whole bus
         return events
 
     def bus_condition(self, trouble: str | None) -> None:
         """Live: what is wrong with the bus now (``None``: nothing); GW_Status shows
-        ``degraded`` while it is not ``None``."""
+        ``degraded`` while it is not ``None``, GW_Integrity the condition ``bus_trouble``."""
+        if trouble is not None and self.diag.bus_trouble is None:
+            self.alarms.note_condition(self.now, IntegCondition.bus_trouble.name)
         self.diag.bus_trouble = trouble
 
     def due(self, now: float | None = None) -> list[OutFrame]:
