@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cache
 
@@ -41,6 +41,7 @@ __all__ = [
     "MonitorState",
     "ResidualRow",
     "fault_descriptions",
+    "gateway_diagnosis_text",
     "render",
     "snapshot",
     "watch",
@@ -172,6 +173,8 @@ class MonitorState:
     silent_for: float | None = None  # wall seconds since the last frame, if > 1 s
     bus_trouble: str | None = None  # what is wrong with the bus now (pywinch.link)
     frames_dropped: int = 0  # frames the receive queue dropped
+    # the ranking's leading candidate, its confidence and its size estimate ("": none yet)
+    ranking: str = ""
 
 
 def _fmt_values(fmt: str, values: list[float | None], unit: str) -> str:
@@ -230,6 +233,33 @@ def _gateway(counter: BusCounter) -> str:
     if alarm:
         latched = "latched" if int(alarm.get(Signal.alarm_latched, 0)) else "not latched"
         text += f", {BusMessage.GW_ALARM} {alarm.get(Signal.alarm_isolation)} {latched}"
+    diagnosis = (
+        counter.decoded(BusMessage.GW_DIAGNOSIS, choices=True)
+        if BusMessage.GW_DIAGNOSIS in names
+        else None
+    )
+    if diagnosis and int(diagnosis.get(Signal.diag_latched, 0)):
+        text += f", {gateway_diagnosis_text(counter.db, diagnosis)}"
+    return text
+
+
+def gateway_diagnosis_text(db: Database, values: Mapping[str, float | str]) -> str:
+    """A decoded GW_Diagnosis (choices as names) in words, e.g. ``leading f1 p 0.99,
+    10.4 ± 0.1 Ohm, +0.5 Ohm/min``; ``no leader`` when it names none."""
+    lead = str(values.get(Signal.diag_fault, "none"))
+    if lead in ("none", "0"):
+        return "no leader"
+    text = f"leading {lead} p {float(values.get(Signal.diag_confidence, 0.0)):.2f}"
+    if not int(values.get(Signal.diag_estimated, 0)):
+        return text
+    msg = db.get_message_by_name(BusMessage.GW_DIAGNOSIS)
+    page = {s.name.rsplit("_", 1)[-1]: s for s in msg.signals if s.name.startswith(f"diag_{lead}_")}
+    if {"value", "sigma2", "trend"} <= set(page):
+        unit = page["value"].unit or ""
+        value, sigma2 = float(values[page["value"].name]), float(values[page["sigma2"].name])
+        trend = float(values[page["trend"].name])
+        text += f", {value:.4g} ± {sigma2:.2g} {unit}".rstrip()
+        text += f", {trend:+.3g} {page['trend'].unit or ''}".rstrip()
     return text
 
 
@@ -264,6 +294,7 @@ def snapshot(
             )
         )
     iso = alarms.isolation if (alarms.latched or alarms.acknowledged) else status.isolation
+    ranked = alarms.diagnosis_isolation(status) if alarms.latched else status.isolation
     last_alarm = next((e for e in reversed(alarms.events) if e.kind in ("raised", "updated")), None)
     descriptions = fault_descriptions()
     desc = descriptions.get(iso.candidates[0], "") if len(iso.candidates) == 1 else ""
@@ -306,6 +337,7 @@ def snapshot(
         silent_for=silent,
         bus_trouble=status.bus_trouble,
         frames_dropped=status.rx_dropped,
+        ranking=ranked.ranking_text(),
     )
 
 
@@ -406,10 +438,19 @@ def _header(s: MonitorState) -> Text:
 
 
 def _outcome(s: MonitorState) -> Text:
+    text = _outcome_text(s)
+    if s.ranking and s.outcome != AlarmIsolation.no_fault.name:
+        text.append(f"  {s.ranking}", style="bold")
+    text.no_wrap, text.overflow = True, "ellipsis"  # one line, whatever the estimate says
+    return text
+
+
+def _outcome_text(s: MonitorState) -> Text:
     when = f"  alarm t+{s.alarm_time:.2f} s" if s.alarm_time is not None else ""
     state = "  latched" if s.latched else ""
     if s.outcome == AlarmIsolation.isolated.name and s.candidates:
-        desc = f" {s.description}" if s.description else ""
+        # the ranking's estimate names the quantity: the description gives way to it
+        desc = f" {s.description}" if s.description and not s.ranking else ""
         return Text(f"ISOLATED {s.candidates[0]}{desc}{when}{state}", style="bold red")
     if s.outcome == AlarmIsolation.fault_group.name:
         return Text(f"FAULT GROUP {' '.join(s.candidates)}{when}{state}", style="bold dark_orange")
