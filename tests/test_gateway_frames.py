@@ -285,3 +285,19 @@ def test_live_on_the_virtual_bus_the_gateway_sends_the_bias_in_ampere() -> None:
     assert named, f"no GW_Diagnosis naming f3 among {len(diagnosis)}"
     assert named[-1]["diag_f3_value"] == pytest.approx(0.05, rel=0.2)
     assert named[-1]["diag_f3_sigma2"] > 0
+
+
+def test_a_log_with_the_gateway_frames_replays_as_one_without_them() -> None:
+    """A log recorded on a bus the service sent to (every gateway frame in it) takes the fast
+    path and gives the same timeline as the sensors' frames alone."""
+    from pywinch.diagnosis.replay import replay
+    from tests.bus_faults_support import fault_frames
+
+    frames = list(fault_frames("f3"))
+    _, sent = _live_like(session(), frames)
+    assert {f.name for _, f in sent} >= {"GW_Diagnosis", "GW_Integrity"}
+    recorded = sorted(frames + [(t, f.frame_id, f.data) for t, f in sent], key=lambda f: f[0])
+    alone, with_gateway = replay(session(), frames), replay(session(), recorded)
+    assert with_gateway.fast
+    key = [(e.time, e.kind, e.residuals, e.isolation) for e in alone.events]
+    assert [(e.time, e.kind, e.residuals, e.isolation) for e in with_gateway.events] == key

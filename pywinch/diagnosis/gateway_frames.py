@@ -43,7 +43,7 @@ __all__ = [
 ]
 
 #: The integrity conditions that count as a gap of the samples (GW_Integrity page 0).
-GAP_KINDS = ("bus_gap", "tick_gap")
+GAP_KINDS = (IntegCondition.bus_gap.name, IntegCondition.tick_gap.name)
 #: GW_Integrity's pages (its multiplexer's values), sent in turn.
 INTEGRITY_PAGES = 3
 
@@ -164,7 +164,7 @@ class IntegrityFrames:
             Signal.integ_condition: int(self.condition),
             Signal.integ_streams: mask,
         }
-        bad = counts.get("bad_timestamp", 0)
+        bad = counts.get(IntegCondition.bad_timestamp.name, 0)
         if page == 0:
             values[Signal.integ_gaps] = sum(counts.get(k, 0) for k in GAP_KINDS) + status.bus_gaps
             values[Signal.integ_samples_lost] = status.samples_lost + status.gap_samples
@@ -173,8 +173,8 @@ class IntegrityFrames:
             values[Signal.integ_bad_timestamps] = bad
             values[Signal.integ_segments] = status.segments
         else:
-            values[Signal.integ_counter_jumps] = counts.get("counter_jump", 0)
-            values[Signal.integ_time_jumps] = counts.get("time_jump", 0)
+            values[Signal.integ_counter_jumps] = counts.get(IntegCondition.counter_jump.name, 0)
+            values[Signal.integ_time_jumps] = counts.get(IntegCondition.time_jump.name, 0)
             values[Signal.integ_sensors_lost] = self.sensors_lost
         assert self.message is not None
         for sig in self.message.signals:

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 
 from cantools.database.can import Database
 
+from pywinch.contract import IntegCondition as Kind
 from pywinch.dbc import cycle_time_s
 from pywinch.diagnosis.assembly import _counter_layout, stream_timeout
 
@@ -86,15 +87,16 @@ class IntegrityEvent:
     detail: str = ""
 
 
-#: The kinds of event, for the counts and the timeline.
+#: The kinds of event, for the counts and the timeline (the DBC's GW_Integrity.integ_condition
+#: labels, so that the bus reports them by the same names).
 KINDS = (
-    "bus_gap",
-    "tick_gap",
-    "log_segment",
-    "time_jump",
-    "bad_timestamp",
-    "duplicates",
-    "counter_jump",
+    Kind.bus_gap.name,
+    Kind.tick_gap.name,
+    Kind.log_segment.name,
+    Kind.time_jump.name,
+    Kind.bad_timestamp.name,
+    Kind.duplicates.name,
+    Kind.counter_jump.name,
 )
 
 
@@ -341,15 +343,15 @@ class StreamIntegrity:
             track.run_next = (counter + 1) % track.modulus
             return []  # a copy (before it can look like a gap or a jump)
         if backwards:
-            self._segment(t, "log_segment", f"time back by {(self.clock or t) - t:.6g} s")
+            self._segment(t, Kind.log_segment.name, f"time back by {(self.clock or t) - t:.6g} s")
             action = SEGMENT
         elif self.last_sensor is not None and t - self.last_sensor > self.gap:
             quiet = t - self.last_sensor
             if counter == track.next:  # delayed, not lost: the samples go on
                 if quiet > self.stall:
-                    self._event(t, "time_jump", (), f"+{quiet:.6g} s, counters going on")
+                    self._event(t, Kind.time_jump.name, (), f"+{quiet:.6g} s, counters going on")
             else:
-                self._segment(t, "bus_gap", f"every node silent {quiet:.6g} s")
+                self._segment(t, Kind.bus_gap.name, f"every node silent {quiet:.6g} s")
                 self._lost_ticks(quiet)
                 action = SEGMENT
         elif frame_id in self.clock_ids and track.next is not None and counter != track.next:
@@ -359,7 +361,9 @@ class StreamIntegrity:
             ahead = (counter - track.next) % track.modulus
             own = (t - track.last_time) / track.cycle  # its own silence, in frames
             if quiet > self.gap:
-                self._segment(t, "tick_gap", f"the drive (the sample clock) silent {quiet:.6g} s")
+                self._segment(
+                    t, Kind.tick_gap.name, f"the drive (the sample clock) silent {quiet:.6g} s"
+                )
                 self._lost_ticks(quiet)
                 action = SEGMENT
             elif ahead < track.modulus // 2 and ahead > own + JITTER:
@@ -380,7 +384,7 @@ class StreamIntegrity:
                     detail = f"{track.name} counter +{jump} alone: realigned to its siblings"
                 else:
                     detail = f"the drive (the sample clock) counter +{ahead}"
-                self._segment(t, "tick_gap", detail, keep_offsets=True)
+                self._segment(t, Kind.tick_gap.name, detail, keep_offsets=True)
                 self.stats.samples_lost += 1 if alone else ahead  # the hole in the grid
                 action = SEGMENT
                 if alone:
@@ -393,7 +397,7 @@ class StreamIntegrity:
             if 0 < ahead < track.modulus // 2:
                 explained = (t - track.last_time) / track.cycle + JITTER
                 if ahead > explained:
-                    self._event(t, "counter_jump", (track.name,), f"+{ahead} frames")
+                    self._event(t, Kind.counter_jump.name, (track.name,), f"+{ahead} frames")
                     action = RESTART
             elif ahead:  # behind: reordered or a copy of a frame not remembered
                 self.clock = max(self.clock or t, t)
@@ -429,7 +433,7 @@ class StreamIntegrity:
         self.stats.copies += 1
         now = self.clock if self.clock is not None else 0.0
         if self._dup_last is None or now - self._dup_last > COPIES_QUIET:
-            self._event(now, "duplicates", (track.name,), "copies of frames already taken")
+            self._event(now, Kind.duplicates.name, (track.name,), "copies of frames already taken")
         self._dup_last = now
         return True
 
@@ -447,7 +451,7 @@ class StreamIntegrity:
 
     def _drop_time(self, t: float, detail: str) -> None:
         self.stats.dropped += 1
-        self._event(t, "bad_timestamp", (), detail)
+        self._event(t, Kind.bad_timestamp.name, (), detail)
 
     def _event(self, t: float, kind: str, streams: tuple[str, ...], detail: str) -> None:
         self.stats.events[kind] += 1

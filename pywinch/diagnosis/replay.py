@@ -268,7 +268,10 @@ def _result(
 
 
 # Messages that do not change the diagnosis's state (the fast path may skip them).
-_PASSIVE = (Msg.HIL_COMMAND, Msg.HIL_FAULT_INJECT, Msg.HIL_PLANT_STATS, Msg.GW_ALARM, Msg.GW_STATUS)
+_PASSIVE = (
+    *(Msg.HIL_COMMAND, Msg.HIL_FAULT_INJECT, Msg.HIL_PLANT_STATS),
+    *(Msg.GW_ALARM, Msg.GW_DIAGNOSIS, Msg.GW_STATUS, Msg.GW_INTEGRITY),
+)
 
 
 def _clean_block(session: DiagnosisSession, fa: FrameArrays) -> Block | None:
