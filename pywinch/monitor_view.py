@@ -31,6 +31,7 @@ from pywinch.contract import AlarmIsolation, Signal
 from pywinch.contract import Message as BusMessage
 from pywinch.dbc import SENSOR_MESSAGES
 from pywinch.diagnosis.decoder import decode_numbers
+from pywinch.diagnosis.isolation import Isolation
 from pywinch.diagnosis.live import run_live
 from pywinch.diagnosis.session import DiagnosisSession
 from pywinch.link import BusLink
@@ -42,6 +43,7 @@ __all__ = [
     "ResidualRow",
     "fault_descriptions",
     "gateway_diagnosis_text",
+    "ranking_brief",
     "render",
     "snapshot",
     "watch",
@@ -173,7 +175,7 @@ class MonitorState:
     silent_for: float | None = None  # wall seconds since the last frame, if > 1 s
     bus_trouble: str | None = None  # what is wrong with the bus now (pywinch.link)
     frames_dropped: int = 0  # frames the receive queue dropped
-    # the ranking's leading candidate, its confidence and its size estimate ("": none yet)
+    # the ranking's leader, its confidence and its size (ranking_brief; "": none yet)
     ranking: str = ""
 
 
@@ -244,22 +246,20 @@ def _gateway(counter: BusCounter) -> str:
 
 
 def gateway_diagnosis_text(db: Database, values: Mapping[str, float | str]) -> str:
-    """A decoded GW_Diagnosis (choices as names) in words, e.g. ``leading f1 p 0.99,
-    10.4 ± 0.1 Ohm, +0.5 Ohm/min``; ``no leader`` when it names none."""
+    """A decoded GW_Diagnosis (choices as names) in a few words, e.g. ``lead f1 p 0.99:
+    10.4±0.1 Ohm`` (the fault's own unit, as on the bus); ``no leader`` when it names none.
+    The trend is left to the decoded frame (``pywinch decode``): the line has no room."""
     lead = str(values.get(Signal.diag_fault, "none"))
     if lead in ("none", "0"):
         return "no leader"
-    text = f"leading {lead} p {float(values.get(Signal.diag_confidence, 0.0)):.2f}"
+    text = f"lead {lead} p {float(values.get(Signal.diag_confidence, 0.0)):.2f}"
     if not int(values.get(Signal.diag_estimated, 0)):
         return text
     msg = db.get_message_by_name(BusMessage.GW_DIAGNOSIS)
     page = {s.name.rsplit("_", 1)[-1]: s for s in msg.signals if s.name.startswith(f"diag_{lead}_")}
-    if {"value", "sigma2", "trend"} <= set(page):
-        unit = page["value"].unit or ""
+    if {"value", "sigma2"} <= set(page):
         value, sigma2 = float(values[page["value"].name]), float(values[page["sigma2"].name])
-        trend = float(values[page["trend"].name])
-        text += f", {value:.4g} ± {sigma2:.2g} {unit}".rstrip()
-        text += f", {trend:+.3g} {page['trend'].unit or ''}".rstrip()
+        text += f": {value:.3g}±{sigma2:.2g} {page['value'].unit or ''}".rstrip()
     return text
 
 
@@ -337,7 +337,7 @@ def snapshot(
         silent_for=silent,
         bus_trouble=status.bus_trouble,
         frames_dropped=status.rx_dropped,
-        ranking=ranked.ranking_text(),
+        ranking=ranking_brief(ranked),
     )
 
 
@@ -438,25 +438,44 @@ def _header(s: MonitorState) -> Text:
 
 
 def _outcome(s: MonitorState) -> Text:
-    text = _outcome_text(s)
-    if s.ranking and s.outcome != AlarmIsolation.no_fault.name:
-        text.append(f"  {s.ranking}", style="bold")
-    text.no_wrap, text.overflow = True, "ellipsis"  # one line, whatever the estimate says
+    """The outcome in words, the ranking's leader and size right after it (when named),
+    then the alarm's time and state: one line, cut with an ellipsis if it must be."""
+    when = f"  alarm t+{s.alarm_time:.2f} s" if s.alarm_time is not None else ""
+    state = "  latched" if s.latched else ""
+    ranking = f"  {s.ranking}" if s.ranking else ""
+    if s.outcome == AlarmIsolation.isolated.name and s.candidates:
+        # the ranking's estimate says what the fault does: the description gives way to it
+        desc = f" {s.description}" if s.description and not s.ranking else ""
+        text = Text(f"ISOLATED {s.candidates[0]}{desc}{ranking}{when}{state}", style="bold red")
+    elif s.outcome == AlarmIsolation.fault_group.name:
+        text = Text(f"FAULT GROUP {' '.join(s.candidates)}{ranking}{when}{state}",
+                    style="bold dark_orange")  # fmt: skip
+    elif s.outcome == AlarmIsolation.unexplained.name:
+        text = Text(f"UNEXPLAINED: no single fault explains it{when}{state}", style="bold red")
+    else:
+        return Text("no fault: no residual above its threshold", style="green")
+    text.no_wrap, text.overflow = True, "ellipsis"
     return text
 
 
-def _outcome_text(s: MonitorState) -> Text:
-    when = f"  alarm t+{s.alarm_time:.2f} s" if s.alarm_time is not None else ""
-    state = "  latched" if s.latched else ""
-    if s.outcome == AlarmIsolation.isolated.name and s.candidates:
-        # the ranking's estimate names the quantity: the description gives way to it
-        desc = f" {s.description}" if s.description and not s.ranking else ""
-        return Text(f"ISOLATED {s.candidates[0]}{desc}{when}{state}", style="bold red")
-    if s.outcome == AlarmIsolation.fault_group.name:
-        return Text(f"FAULT GROUP {' '.join(s.candidates)}{when}{state}", style="bold dark_orange")
-    if s.outcome == AlarmIsolation.unexplained.name:
-        return Text(f"UNEXPLAINED: no single fault explains it{when}{state}", style="bold red")
-    return Text("no fault: no residual above its threshold", style="green")
+def ranking_brief(iso: Isolation) -> str:
+    """The ranking's leader in a few words for the dashboard ("" without one), e.g.
+    ``lead f1 p 1.00: 10.4±1.1 Ω (15.6 Ω)``, a trend as ``↑0.5 Ω/min`` when it is
+    significant."""
+    if iso.leading is None:
+        return ""
+    conf = f" p {iso.confidence:.2f}" if iso.confidence is not None else ""
+    text = f"lead {iso.leading}{conf}"
+    est = iso.estimate
+    if est is None or not est.estimated or not math.isfinite(est.value):
+        return text
+    text += f": {est.value:.3g}±{est.two_sigma:.2g} {est.unit}"
+    if est.absolute is not None:
+        text += f" ({est.absolute:.3g} {est.absolute_unit})"
+    if abs(est.trend_per_min) > est.trend_two_sigma:
+        arrow = "↑" if est.trend_per_min > 0 else "↓"
+        text += f" {arrow}{abs(est.trend_per_min):.2g} {est.unit}/min"
+    return text
 
 
 def render(s: MonitorState) -> RenderableType:

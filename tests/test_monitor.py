@@ -239,3 +239,24 @@ def test_monitor_in_a_headless_80x24_tmux(tmp_path: Path) -> None:
     for r in RESIDUALS:
         assert r in live
     assert "harness exit 0" in final and "pywinch monitor:" in err
+
+
+def test_render_shows_the_leader_its_confidence_and_its_size() -> None:
+    """f1 on a lower/hoist cycle: once the ranking names f1, the outcome line gives its
+    confidence and ΔR_s in Ω; the gateway line shows the GW_Diagnosis frames on the bus (here
+    the session's own, as a gateway on the bus would send them)."""
+    s = session()
+    counter = BusCounter(s.db)
+    frames = plant_frames(_scenario(2.0, 8.0))
+    for t, fid, data in frames:
+        counter.note(t, t, fid, data)
+        s.push(t, fid, data)
+        s.step()
+        for f in s.due(t):
+            counter.note(t, t, f.frame_id, f.data)
+    s.step(flush=True)
+    text = _screen(snapshot(s, counter, frames[-1][0], source="virtual:test", started=0.0))
+    _check_fits(text)
+    assert "lead f1 p " in text and " Ω (" in text  # ΔR_s and R_s now
+    gateway = next(line for line in text.split("\n") if line.startswith("gateway:"))
+    assert "lead f1 p " in gateway and " Ohm" in gateway  # the bus's unit
