@@ -294,7 +294,7 @@ def snapshot(
             )
         )
     iso = alarms.isolation if (alarms.latched or alarms.acknowledged) else status.isolation
-    ranked = alarms.diagnosis_isolation(status) if alarms.latched else status.isolation
+    ranked = alarms.diagnosis_isolation() if alarms.latched else status.isolation
     last_alarm = next((e for e in reversed(alarms.events) if e.kind in ("raised", "updated")), None)
     descriptions = fault_descriptions()
     desc = descriptions.get(iso.candidates[0], "") if len(iso.candidates) == 1 else ""

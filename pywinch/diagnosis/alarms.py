@@ -125,15 +125,19 @@ class AlarmManager:
         *,
         policy: AckPolicy | None = None,
         time_scale: float = 1.0,
+        isolation: Callable[[], Isolation] | None = None,
     ) -> None:
         """``residuals``: the computed ones in design order (the order alarm events list
         them in); ``status``: the diagnosis snapshot for the frames (``Diagnoser.status``);
         ``policy``: the ack policy (default :class:`AckPolicy`); ``time_scale``: plant
-        seconds per second of the frames' clock (a time-scaled virtual winch)."""
+        seconds per second of the frames' clock (a time-scaled virtual winch);
+        ``isolation``: the diagnoser's isolation now with its latest ranking, cheap enough to
+        ask after every frame (``Diagnoser.isolation``; default: from ``status``)."""
         self.db = db
         self.design = design
         self.residuals = tuple(residuals)
         self.status = status
+        self.current_isolation = isolation if isolation is not None else self._status_isolation
         self.alarm_msg = db.get_message_by_name(Message.GW_ALARM)
         self.status_msg = db.get_message_by_name(Message.GW_STATUS)
         self.ack_msg = db.get_message_by_name(Message.GW_ACK)
@@ -374,16 +378,19 @@ class AlarmManager:
         bus, ``bus_trouble``): the latest one GW_Integrity reports."""
         self.integrity.note(time, kind, streams)
 
-    def diagnosis_isolation(self, status: DiagnosisStatus) -> Isolation:
-        """The latched alarm's isolation with the freshest ranking: the diagnoser's own
-        (``status``) while it is the same isolation (its leader, confidence and estimate
-        follow every ranking, not only the ones that change the isolation)."""
-        return status.isolation if status.isolation == self.isolation else self.isolation
+    def _status_isolation(self) -> Isolation:
+        return self.status().isolation
 
-    def diagnosis_frame(self, status: DiagnosisStatus | None = None) -> OutFrame:
-        """GW_Diagnosis for the current state (``status``: the snapshot, default taken now)."""
-        st = status if status is not None else self.status()
-        iso = self.diagnosis_isolation(st)
+    def diagnosis_isolation(self) -> Isolation:
+        """The latched alarm's isolation with the freshest ranking: the diagnoser's own
+        while it is the same isolation (its leader, confidence and estimate follow every
+        ranking, not only the ones that change the isolation)."""
+        current = self.current_isolation()
+        return current if current == self.isolation else self.isolation
+
+    def diagnosis_frame(self) -> OutFrame:
+        """GW_Diagnosis for the current state."""
+        iso = self.diagnosis_isolation()
         self._diagnosis_sent = diagnosis_key(iso, self.latched)
         return self.diagnosis.frame(iso, self.latched)
 
@@ -413,11 +420,10 @@ class AlarmManager:
         if active and (self._next_alarm is None or now >= self._next_alarm):
             out.append(self.alarm_frame(status))
             self._next_alarm = now + self.alarm_period
-        if self.latched and self.diagnosis.message is not None:
-            status = status if status is not None else self.status()
-            changed = diagnosis_key(self.diagnosis_isolation(status), True) != self._diagnosis_sent
+        if self.latched and self.diagnosis.message is not None:  # after every frame: cheap
+            changed = diagnosis_key(self.diagnosis_isolation(), True) != self._diagnosis_sent
             if changed or self._next_diagnosis is None or now >= self._next_diagnosis:
-                out.append(self.diagnosis_frame(status))
+                out.append(self.diagnosis_frame())
                 self._next_diagnosis = now + self.diagnosis_period
         if self.integrity.message is not None and (
             self._next_integrity is None or now >= self._next_integrity

@@ -66,7 +66,12 @@ class DiagnosisSession:
             ),
         )
         self.alarms = AlarmManager(
-            db, design, self.diag.residuals, self.diag.status, time_scale=time_scale
+            db,
+            design,
+            self.diag.residuals,
+            self.diag.status,
+            time_scale=time_scale,
+            isolation=self.diag.isolation,
         )
         self.ack_id = db.get_message_by_name(Message.GW_ACK).frame_id
         # The gateway frames handed out by due(), the recent ones kept (a service runs for
