@@ -234,6 +234,16 @@ def test_live_and_replay_agree_on_a_disturbed_log() -> None:
     key = [(e.time, e.kind, e.residuals, e.sensors) for e in offline.events]
     assert [(e.time, e.kind, e.residuals, e.sensors) for e in events] == key
     assert live.status().integrity == offline.session.status().integrity
+    # what GW_Integrity and GW_Diagnosis say at the end, every page (counters aside)
+    for page in range(3):
+        said = [
+            s.alarms.integrity.values(s.status(), s.alarms.degraded(s.status()), page)
+            for s in (live, offline.session)
+        ]
+        assert said[0] == said[1]
+    assert live.alarms.diagnosis.values(live.alarms.diagnosis_isolation(), True) == (
+        offline.session.alarms.diagnosis.values(offline.session.alarms.diagnosis_isolation(), True)
+    )
 
 
 # ---- random disturbances on a healthy run ---------------------------------------------------
