@@ -146,14 +146,17 @@ def replay_alongside(frames: list[Frame], t0: float, length: float, times: int) 
 def reorder(
     frames: list[Frame], t0: float, length: float, seed: int, spread: int = 1
 ) -> list[Frame]:
-    """Every third frame of [t0, t0 + length) swapped with one up to ``spread`` later."""
+    """Every third frame of [t0, t0 + length) swapped with one up to ``spread`` later (each
+    frame moved once at most: a frame swapped forward is not swapped again)."""
     rng = np.random.default_rng(seed)
     out = list(frames)
     idx = [i for i, f in enumerate(out) if t0 <= f[0] < t0 + length]
+    moved: set[int] = set()
     for i in idx[::3]:
         j = i + int(rng.integers(1, 1 + spread))
-        if j < len(out):
+        if j < len(out) and i not in moved:
             out[i], out[j] = out[j], out[i]
+            moved.add(j)
     return out
 
 

@@ -231,6 +231,7 @@ class SampleAssembler:
         self._queued = [s for s in self.streams.values() if isinstance(s, _QueuedStream)]
         depth = self.streams[SLOW[0]]
         assert isinstance(depth, _DepthStream)
+        depth.ticks_per_frame = (cycle_time_s(depth.message) or self.dt) / self.dt
         self._depth = depth
 
     def _link_outputs(self) -> None:

@@ -24,6 +24,8 @@ from pywinch.diagnosis.decoder import decode_numbers
 __all__ = ["FILLED", "FRESH", "HELD", "LOST", "AssemblerStats"]
 
 FRESH, HELD, FILLED, LOST = 0, 1, 2, 3
+#: Depth frames whose arrival offsets (from their places by counter) place the next one.
+PLACEMENT_FRAMES = 5
 
 
 @dataclass
@@ -239,10 +241,16 @@ class _DepthStream(_Stream):
     """The slow depth stream: each sample is interpolated between the frames around it, so
     a sample waits for the next frame; its frames are placed on the drive's sample grid."""
 
-    # (index of the drive sample completed when it arrived, payload)
+    # (the drive sample it belongs to, payload)
     frames: deque[tuple[int, int]] = field(default_factory=deque)
     prev: tuple[int, int] | None = None
     origin: int = 0  # the first drive sample of the segment (never heard before it)
+    ticks_per_frame: float = 10.0  # drive samples per depth cycle
+    # Placement by counter: the sample of the frame the count started from, the frames
+    # counted since, and the latest arrivals' offsets from the places the count gives.
+    anchor: int | None = None
+    counted: int = 0
+    offsets: deque[int] = field(default_factory=lambda: deque(maxlen=PLACEMENT_FRAMES))
     _decoded: dict[int, dict[str, float]] = field(default_factory=dict)
 
     def arrive(
@@ -253,6 +261,7 @@ class _DepthStream(_Stream):
         back = self.last_time is not None and self.silent(now, t0)
         if back and not self.delayed(counter, timestamp - (self.last_time or 0.0)):
             self.next_counter = None  # back after an outage: count afresh
+        afresh = self.next_counter is None
         gap = self.gap(counter)
         if gap < 0:
             self.invalid("out_of_order")
@@ -262,8 +271,28 @@ class _DepthStream(_Stream):
         self.heard_index = completed - 1
         # Interpolating over sample indices, not timestamps, keeps the depth on the drive's
         # sample grid however the frames' timestamps jitter (a software host, a busy bus).
-        self.frames.append((completed - 1, payload))
+        self.frames.append((self.place(completed - 1, gap, afresh), payload))
         self.heard(counter, payload, timestamp)
+
+    def place(self, arrived: int, gap: int, afresh: bool) -> int:
+        """The drive sample a frame belongs to, by its counter: the place ``ticks_per_frame``
+        samples per count after the frame the count started from, moved by the median
+        offset of the latest arrivals (``arrived``: the drive sample completed last when
+        it came) from their counted places.
+
+        By arrival alone, a depth frame moved by a few places among the drive's frames (a
+        reordering bus or log) lands a tick early or late, and the second derivative of the
+        depth (r33) sees a step; the median of the last ``PLACEMENT_FRAMES`` offsets
+        ignores such a frame yet follows a real drift of the depth node's clock against the
+        drive's within a few frames. Counting starts afresh with the stream's."""
+        if afresh or self.anchor is None:
+            self.anchor, self.counted = arrived, 0
+            self.offsets.clear()
+        else:
+            self.counted += gap + 1
+        counted = self.anchor + round(self.counted * self.ticks_per_frame)
+        self.offsets.append(arrived - counted)
+        return counted + sorted(self.offsets)[len(self.offsets) // 2]
 
     def value_at(self, k: int, completed: int) -> tuple[int, int, float, int] | None:
         """Bracketing payloads, weight and quality at drive sample k, or None to wait."""
