@@ -6,6 +6,7 @@ is still detected and isolated with its usual delay (the undisturbed run's, plus
 
 from __future__ import annotations
 
+import functools
 import math
 
 import pytest
@@ -36,7 +37,7 @@ from tests.bus_faults_support import (
     restart,
     usual_delay,
 )
-from tests.diagnosis_support import run, session
+from tests.diagnosis_support import Drained, Until, run, session
 
 DRIVE_MEMBERS = DRIVE_GROUP
 
@@ -197,6 +198,14 @@ def test_reordered_frames() -> None:
     check(reorder(list(fault_frames("f1")), DISTURBED_BY - 1.0, 1.0, 3), "f1", None)
 
 
+@pytest.mark.parametrize(("fault", "t0"), [("f1", DISTURBED_BY - 1.0), ("f3", 1.0)])
+def test_heavy_reordering(fault: str, t0: float) -> None:
+    # Every third frame moved by up to three places for 1 s: a depth frame lands a tick
+    # early or late among the drive's; placed by arrival, r33 (z'') saw a step: an alarm.
+    result = check(reorder(list(fault_frames(fault)), t0, 1.0, 1, spread=3), fault, None)
+    assert result.stats.invalid == 0
+
+
 def test_two_logs_joined_with_cat() -> None:
     frames = joined(list(healthy(4.0)), list(fault_frames("f1")))
     result = run(frames)
@@ -215,6 +224,71 @@ def test_the_service_started_at_every_phase_of_the_tick(skip: int) -> None:
     result = check(frames[start:], "f1", None)
     assert result.session.status().lost_streams == ()
     assert result.stats.invalid <= 12
+
+
+def _received(drained: Drained, frames: int) -> bool:
+    return drained.received >= frames
+
+
+@pytest.mark.slow
+def test_the_live_service_started_at_every_phase_of_a_running_plant_under_load() -> None:
+    """Live, python-can's virtual bus: one plant (C++ node, paced, half real time) runs; a new
+    service joins it at each phase of its tick in turn (its first frame the one after each
+    sensor message's), while two processes load the CPU. Each service must raise no alarm
+    and have every stream at the end (none lost for good, no residual suspended)."""
+    import subprocess
+    import sys
+    import threading
+
+    from pywinch.bus import open_bus
+    from pywinch.dbc import default_dbc
+    from pywinch.diagnosis.design import load_calibration, load_design
+    from pywinch.diagnosis.live import run_live
+    from pywinch.diagnosis.model import nominal_model
+    from pywinch.diagnosis.session import DiagnosisSession
+    from pywinch.hil import HostOptions, build_node, serve
+    from pywinch.plant import Scenario
+
+    scale = 0.5
+    channel = "pywinch-test-phases"
+    plant_bus = open_bus("virtual", channel)
+    node = build_node(Scenario(name="phases", duration=600.0, seed=7))
+    stop = threading.Event()
+    plant = threading.Thread(target=serve, args=(plant_bus, node, HostOptions(scale), stop))
+    load = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(2)]
+    results = []
+    plant.start()
+    try:
+        for name in SENSORS:
+            live = DiagnosisSession(default_dbc(), load_design(), load_calibration(),
+                                    nominal_model(), time_scale=scale)  # fmt: skip
+            bus = open_bus("virtual", channel, receive_own_messages=False)
+            # python-can's own (software) filter: everything up to this message's next
+            # frame is skipped, so that the service's first frame is the one after it
+            bus.set_filters([{"can_id": SENSOR_ID[name], "can_mask": 0x7FF}])
+            while bus.recv(timeout=1.0) is None:
+                pass
+            bus.set_filters(None)
+            drained = Drained()  # 2 s of plant frames (6 or 7 a tick)
+            until = Until(functools.partial(_received, drained, 12_000), f"after {name}")
+            try:
+                run_live(live, bus, listen_only=False, should_stop=until,
+                         on_frame=drained.on_frame)  # fmt: skip
+            finally:
+                bus.shutdown()
+            status = live.status()
+            results.append((name, [e.time for e in live.alarms.events if e.kind == "raised"],
+                            status.lost_streams, status.suspended))  # fmt: skip
+    finally:
+        for p in load:
+            p.kill()
+            p.wait()
+        stop.set()
+        plant.join()
+        plant_bus.shutdown()
+    for name, raised_at, lost, suspended in results:
+        assert raised_at == [], f"joined after {name}: a false alarm"
+        assert lost == () and suspended == frozenset(), f"joined after {name}: {lost} {suspended}"
 
 
 # ---- the same live and offline --------------------------------------------------------------
@@ -280,8 +354,8 @@ def test_random_disturbances_raise_no_fault_alarm(
             frames = gap(frames, t0, length, {SENSOR_ID[SENSORS[k]]})
         elif kind == "repeat":
             frames = repeat_block(frames, t0, length, 1 + k % 3)
-        elif kind == "reorder":
-            frames = reorder(frames, t0, length, k)
+        elif kind == "reorder":  # frames moved by up to 1, 2 or 3 places
+            frames = reorder(frames, t0, length, k, spread=1 + k % 3)
         elif kind == "time":
             frames = bad_time(frames, t0, [1.0, math.inf, 1e9, -1.0][k % 4])
         else:
@@ -298,6 +372,7 @@ def test_a_restart_of_the_plant_under_the_live_service() -> None:
     import threading
     import time
 
+    from pywinch import _core
     from pywinch.bus import open_bus
     from pywinch.diagnosis.live import run_live
     from pywinch.hil import HostOptions, build_node, serve
@@ -308,6 +383,8 @@ def test_a_restart_of_the_plant_under_the_live_service() -> None:
     live = session()
     done = threading.Event()
     started: list[float] = []
+    nodes: list[_core.PlantNode] = []
+    drained = Drained()  # a loaded machine leaves frames queued when the plant is done
 
     def plants() -> None:
         first = Scenario(name="before", duration=2.0, seed=3, profile={"kind": "lower_hoist"})
@@ -318,8 +395,9 @@ def test_a_restart_of_the_plant_under_the_live_service() -> None:
             if k:
                 time.sleep(0.3)
             started.append(time.time())
+            nodes.append(build_node(sc))
             try:
-                serve(bus, build_node(sc), HostOptions(time_scale=1.0, duration=sc.duration))
+                serve(bus, nodes[-1], HostOptions(time_scale=1.0, duration=sc.duration))
             finally:
                 bus.shutdown()
         done.set()
@@ -327,7 +405,8 @@ def test_a_restart_of_the_plant_under_the_live_service() -> None:
     plant = threading.Thread(target=plants)
     plant.start()
     try:
-        run_live(live, diag_bus, listen_only=False, should_stop=done.is_set)
+        stop = Until(lambda: done.is_set() and drained.done(nodes), "the plants' frames")
+        run_live(live, diag_bus, listen_only=False, should_stop=stop, on_frame=drained.on_frame)
     finally:
         plant.join()
         diag_bus.shutdown()
