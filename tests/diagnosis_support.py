@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable, Iterable
 from functools import cache
 
 import numpy as np
 
+from pywinch import _core
 from pywinch.dbc import default_dbc
 from pywinch.diagnosis.design import load_calibration, load_design
 from pywinch.diagnosis.model import nominal_model
@@ -96,3 +99,47 @@ def assert_residuals_as_in(result: ReplayResult, frames: list[Frame], after: flo
                 assert abs(value - reference[round(w.time, 3)][r]) < 0.01 * sigma[r], (w.time, r)
                 compared += 1
     assert compared > 100
+
+
+#: The longest a live test waits for its condition (wall seconds): a bound on a hang, never
+#: a measure of speed (on a quiet machine the conditions hold within seconds).
+LIVE_LIMIT_S = 600.0
+
+
+class Until:
+    """A live loop's ``should_stop``: true once ``condition()`` holds; an AssertionError
+    (naming ``what``) after :data:`LIVE_LIMIT_S` of wall time without it, instead of a hang.
+
+    Live tests wait on what must happen (every frame the plant sent received, an alarm
+    raised), not on wall-clock windows: a loaded machine runs the plant and the service
+    late, not differently."""
+
+    def __init__(self, condition: Callable[[], bool], what: str) -> None:
+        self.condition = condition
+        self.what = what
+        self.deadline = time.monotonic() + LIVE_LIMIT_S
+
+    def __call__(self) -> bool:
+        if self.condition():
+            return True
+        if time.monotonic() > self.deadline:
+            raise AssertionError(f"not within {LIVE_LIMIT_S:.0f} s: {self.what}")
+        return False
+
+
+class Drained:
+    """Counts the frames a live loop receives (``on_frame``); ``done(nodes)`` says when
+    every frame the plant nodes sent has been received: however far behind a loaded machine
+    left the service, it ends on the plant's last frame, not on the plant's thread ending
+    with frames still queued."""
+
+    def __init__(self) -> None:
+        self.received = 0
+
+    def on_frame(self, msg: object) -> None:
+        """The live loop's ``on_frame`` hook."""
+        self.received += 1
+
+    def done(self, nodes: Iterable[_core.PlantNode]) -> bool:
+        """Every frame the nodes sent so far has been received."""
+        return self.received >= sum(int(node.stats()["frames_sent"]) for node in nodes)

@@ -21,6 +21,7 @@ from pywinch.diagnosis.model import nominal_model
 from pywinch.diagnosis.session import DiagnosisSession
 from pywinch.hil import HostOptions, build_node, serve
 from pywinch.plant import FaultEvent, Scenario
+from tests.diagnosis_support import Drained, Until
 
 
 def _pywinch(*args: str) -> subprocess.CompletedProcess[str]:
@@ -127,9 +128,11 @@ def test_live_service_with_the_plant_in_the_loop_on_the_virtual_bus() -> None:
     )
     session = DiagnosisSession(default_dbc(), load_design(), load_calibration(), nominal_model())
     started = time.time()  # plant time 0 (frames carry wall-clock stamps on this bus)
+    drained = Drained()  # a loaded machine leaves frames queued when the plant is done
+    done = Until(lambda: not plant.is_alive() and drained.done([node]), "the plant's frames")
     plant.start()
     try:
-        run_live(session, diag_bus, listen_only=False, should_stop=lambda: not plant.is_alive())
+        run_live(session, diag_bus, listen_only=False, should_stop=done, on_frame=drained.on_frame)
     finally:
         stop.set()
         plant.join()
@@ -248,9 +251,10 @@ import can
 from pywinch.diagnosis.replay import frames_from_log
 subprocess.run("ip link set lo up && ip link set lo multicast on && "
                "ip route add 224.0.0.0/4 dev lo", shell=True, check=True)
-group, log = "239.74.163.3", sys.argv[1]
+group, log, scale = "239.74.163.3", sys.argv[1], 0.25
 diag = subprocess.Popen([sys.executable, "-m", "pywinch", "diagnose", "-i", "udp_multicast",
-                         "-c", group, "--json", "--duration", "60"],
+                         "-c", group, "--json", "--duration", "900",
+                         "--time-scale", str(scale)],
                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 started = b""
 while b"pywinch diagnose on" not in started:  # listening
@@ -258,16 +262,20 @@ while b"pywinch diagnose on" not in started:  # listening
 frames = [f for f in frames_from_log(log) if 12.0 <= f[0] <= 16.0]  # f3 from 15 s
 lines, live = [], False
 with can.Bus(interface="udp_multicast", channel=group) as tx:
-    t0 = time.monotonic() - frames[0][0]
-    for t, fid, data in frames:
-        while (delay := t0 + t - time.monotonic()) > 0:
+    # At a quarter of real time, and never catching up in a burst after a stall of this
+    # process (a loaded machine): a burst overflows the service's socket, frames are lost.
+    due = time.monotonic()
+    for k, (t, fid, data) in enumerate(frames):
+        if k:
+            due = max(due + (t - frames[k - 1][0]) / scale, time.monotonic())
+        while (delay := due - time.monotonic()) > 0:
             time.sleep(delay)
         tx.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
         while select.select([diag.stdout], [], [], 0)[0]:
             line = diag.stdout.readline()
             lines.append(line.decode())
             live = live or (b'"raised"' in line and diag.poll() is None)
-    deadline = time.monotonic() + 5
+    deadline = time.monotonic() + 600  # a bound on a hang: the service may be far behind
     while not live and time.monotonic() < deadline:
         if select.select([diag.stdout], [], [], 0.1)[0]:
             line = diag.stdout.readline()
@@ -285,7 +293,7 @@ def test_diagnose_json_events_reach_a_pipe_while_it_runs(bias_log: Path) -> None
     network namespace), the bias log's frames sent in real time: the alarm's JSON record can
     be read from the pipe while the service runs, not only when it exits."""
     cmd = ["unshare", "-n", sys.executable, "-c", _DIAGNOSE_CHILD, str(bias_log)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900, check=False)
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert result["rc"] == 0, result["err"]

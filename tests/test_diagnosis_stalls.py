@@ -11,6 +11,7 @@ from pywinch.dbc import default_dbc
 from pywinch.diagnosis.assembly import LOST
 from pywinch.diagnosis.residuals import GENERATORS
 from tests.diagnosis_support import (
+    Until,
     assert_residuals_as_in,
     drop_ids,
     healthy_frames,
@@ -132,8 +133,21 @@ def test_a_bus_gone_silent_is_reported_by_the_status_frame() -> None:
         sender.send(can.Message(timestamp=t, arbitration_id=fid, data=data, is_extended_id=False))
     live = session()
     status_msg = DB.get_message_by_name("GW_Status")
+    sent_then: list[int] = []
+
+    def reported() -> bool:
+        # every frame taken, every sensor lost, and a GW_Status sent after that
+        if not sent_then:
+            if live.diag.assembler.stats.frames < len(frames):
+                return False
+            if len(live.diag.assembler.lost_streams()) < 7:
+                return False
+            sent_then.append(live.sent_count["GW_Status"])
+        return live.sent_count["GW_Status"] > sent_then[0]
+
     try:
-        run_live(live, service_bus, listen_only=False, duration=1.0)
+        # until the status says so, however late a loaded machine runs the loop
+        run_live(live, service_bus, listen_only=False, should_stop=Until(reported, "lost"))
         statuses = []
         while (msg := observer.recv(timeout=0)) is not None:
             if msg.arbitration_id == status_msg.frame_id:

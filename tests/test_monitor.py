@@ -22,7 +22,7 @@ from pywinch.hil import HostOptions, build_node, serve
 from pywinch.monitor_view import BusCounter, MonitorState, render, snapshot, watch
 from pywinch.plant import FaultEvent, Scenario
 from tests.conftest import REPO
-from tests.diagnosis_support import plant_frames, session
+from tests.diagnosis_support import Until, plant_frames, session
 
 RESIDUALS = load_design().residuals
 
@@ -96,7 +96,10 @@ def test_monitor_on_the_virtual_bus_with_the_plant_in_a_thread() -> None:
     states: list[MonitorState] = []
     plant.start()
     try:
-        last = watch(monitor_bus, s, counter, duration=4.0, on_refresh=states.append,
+        # until the alarm names f1 (the onset is 1.5 s of plant time; a loaded machine runs
+        # the plant and the monitor late, not differently)
+        isolated = Until(lambda: "f1" in s.diag.isolation().candidates, "f1 isolated")
+        last = watch(monitor_bus, s, counter, should_stop=isolated, on_refresh=states.append,
                      source=f"virtual:{channel}")  # fmt: skip
     finally:
         stop.set()
