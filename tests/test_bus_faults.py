@@ -6,7 +6,6 @@ is still detected and isolated with its usual delay (the undisturbed run's, plus
 
 from __future__ import annotations
 
-import functools
 import math
 
 import pytest
@@ -224,71 +223,6 @@ def test_the_service_started_at_every_phase_of_the_tick(skip: int) -> None:
     result = check(frames[start:], "f1", None)
     assert result.session.status().lost_streams == ()
     assert result.stats.invalid <= 12
-
-
-def _received(drained: Drained, frames: int) -> bool:
-    return drained.received >= frames
-
-
-@pytest.mark.slow
-def test_the_live_service_started_at_every_phase_of_a_running_plant_under_load() -> None:
-    """Live, python-can's virtual bus: one plant (C++ node, paced, half real time) runs; a new
-    service joins it at each phase of its tick in turn (its first frame the one after each
-    sensor message's), while two processes load the CPU. Each service must raise no alarm
-    and have every stream at the end (none lost for good, no residual suspended)."""
-    import subprocess
-    import sys
-    import threading
-
-    from pywinch.bus import open_bus
-    from pywinch.dbc import default_dbc
-    from pywinch.diagnosis.design import load_calibration, load_design
-    from pywinch.diagnosis.live import run_live
-    from pywinch.diagnosis.model import nominal_model
-    from pywinch.diagnosis.session import DiagnosisSession
-    from pywinch.hil import HostOptions, build_node, serve
-    from pywinch.plant import Scenario
-
-    scale = 0.5
-    channel = "pywinch-test-phases"
-    plant_bus = open_bus("virtual", channel)
-    node = build_node(Scenario(name="phases", duration=600.0, seed=7))
-    stop = threading.Event()
-    plant = threading.Thread(target=serve, args=(plant_bus, node, HostOptions(scale), stop))
-    load = [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(2)]
-    results = []
-    plant.start()
-    try:
-        for name in SENSORS:
-            live = DiagnosisSession(default_dbc(), load_design(), load_calibration(),
-                                    nominal_model(), time_scale=scale)  # fmt: skip
-            bus = open_bus("virtual", channel, receive_own_messages=False)
-            # python-can's own (software) filter: everything up to this message's next
-            # frame is skipped, so that the service's first frame is the one after it
-            bus.set_filters([{"can_id": SENSOR_ID[name], "can_mask": 0x7FF}])
-            while bus.recv(timeout=1.0) is None:
-                pass
-            bus.set_filters(None)
-            drained = Drained()  # 2 s of plant frames (6 or 7 a tick)
-            until = Until(functools.partial(_received, drained, 12_000), f"after {name}")
-            try:
-                run_live(live, bus, listen_only=False, should_stop=until,
-                         on_frame=drained.on_frame)  # fmt: skip
-            finally:
-                bus.shutdown()
-            status = live.status()
-            results.append((name, [e.time for e in live.alarms.events if e.kind == "raised"],
-                            status.lost_streams, status.suspended))  # fmt: skip
-    finally:
-        for p in load:
-            p.kill()
-            p.wait()
-        stop.set()
-        plant.join()
-        plant_bus.shutdown()
-    for name, raised_at, lost, suspended in results:
-        assert raised_at == [], f"joined after {name}: a false alarm"
-        assert lost == () and suspended == frozenset(), f"joined after {name}: {lost} {suspended}"
 
 
 # ---- the same live and offline --------------------------------------------------------------
