@@ -96,11 +96,13 @@ def test_monitor_on_the_virtual_bus_with_the_plant_in_a_thread() -> None:
     states: list[MonitorState] = []
     plant.start()
     try:
-        # until the alarm names f1 (the onset is 1.5 s of plant time; a loaded machine runs
-        # the plant and the monitor late, not differently)
-        isolated = Until(lambda: "f1" in s.diag.isolation().candidates, "f1 isolated")
-        last = watch(monitor_bus, s, counter, should_stop=isolated, on_refresh=states.append,
-                     source=f"virtual:{channel}")  # fmt: skip
+        # 4 s of plant time (the onset at 1.5 s), every frame of it received, however late a
+        # loaded machine runs the plant and the monitor (the frames carry wall-clock stamps)
+        def seen() -> bool:
+            return node.time >= 4.0 and counter.total >= int(node.stats()["frames_sent"])
+
+        last = watch(monitor_bus, s, counter, should_stop=Until(seen, "4 s of plant time"),
+                     on_refresh=states.append, source=f"virtual:{channel}")  # fmt: skip
     finally:
         stop.set()
         plant.join()
