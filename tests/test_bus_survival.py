@@ -1,5 +1,6 @@
 """The live service survives its bus (host part; interface down/up, ENOBUFS, a deleted
-interface and floods are in tests/test_bus_survival_vcan.py, in the VM).
+interface and floods are in tests/test_bus_survival_vcan.py, in the VM, held back on
+branch bus13 until it passes).
 
 On python-can's virtual bus what can be provoked is provoked for real: the service's bus
 closed under it (the receive fails, the link reopens it), bus-off error frames, sending on
