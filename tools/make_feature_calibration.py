@@ -43,6 +43,9 @@ FULL = {
     "f13": ("offset", 0.2),
 }
 SIZES = (1.0, 0.5, 1.0 / 3.0)
+# the defect-size relation is also measured at a tenth (its range, 1/10..1 of full)
+SIZE_SIZES = (0.1,)
+DEFECTS = ("f5", "f14")
 OPERATING = (  # (profile, payload [kg], initial depth [m])
     ({"kind": CmdProfile.constant_speed.name, "speed": 0.3}, 15.0, 5.0),
     ({"kind": CmdProfile.constant_speed.name, "speed": 0.7}, 35.0, 4.0),
@@ -98,7 +101,7 @@ def _windows(
     diag = Diagnoser(db, library_design(), load_calibration(), model)
     diag.run_block(block)
     return [
-        (w.bearing, w.time, w.one_x, w.mean, w.ball_pass)
+        (w.bearing, w.time, w.one_x, w.mean, w.ball_pass, w.revolutions / w.duration)
         for ws in diag.features.windows.values()
         for w in ws
     ]
@@ -124,6 +127,51 @@ def _faulted(case: tuple[str, float, int]) -> tuple[str, float, list[tuple]]:
     )
 
 
+def _size_relation(
+    fault: str, faulted: list[tuple[str, float, list[tuple]]], bearing: str, floor: float
+) -> list[str]:
+    """The defect size from the ball-pass feature: ball_pass = gain · L_d^power ·
+    |Ω|^speed_power (L_d in mm, Ω the shaft speed in rev/s), fitted in logs over the
+    windows whose feature is clearly above its floor; the relative spread of the size
+    one window implies; and the per-size medians (the relation's check over 1/10..1)."""
+    full = FULL[fault][1]
+    rows = np.array(
+        [
+            (s * full, w[4], abs(w[5]))
+            for f, s, ws in faulted
+            if f == fault
+            for w in ws
+            if w[0] == bearing and w[1] > ONSET + 0.5
+        ]
+    )
+    use = rows[rows[:, 1] > OWN_ABOVE_FLOOR * floor]
+    design = np.column_stack([np.ones(len(use)), np.log(use[:, 0]), np.log(use[:, 2])])
+    coef, *_ = np.linalg.lstsq(design, np.log(use[:, 1]), rcond=None)
+    gain, power, speed_power = math.exp(coef[0]), float(coef[1]), float(coef[2])
+    size = (use[:, 1] / (gain * use[:, 2] ** speed_power)) ** (1.0 / power)
+    rel = size / use[:, 0] - 1.0
+    rel_sigma = float(np.sqrt(np.mean(rel**2)))
+    print(
+        f"{bearing} {fault} size: ball_pass = {gain:.4g} L^{power:.3f} |Ω|^{speed_power:.3f} "
+        f"on {len(use)} of {len(rows)} windows, size rms error {100 * rel_sigma:.1f} %"
+    )
+    for s in sorted({float(x) for x in rows[:, 0]}):
+        at = rows[rows[:, 0] == s]
+        est = (at[:, 1] / (gain * at[:, 2] ** speed_power)) ** (1.0 / power)
+        print(
+            f"   L_d {s:.3g} mm: {len(at)} windows, median estimate {np.median(est):.3g} mm, "
+            f"median ball_pass {np.median(at[:, 1]) / floor:.1f} floors"
+        )
+    return [
+        "# ball_pass [N] = size_gain · L_d [mm] ^ size_power · |Ω [rev/s]| ^ size_speed_power",
+        f"size_gain = {gain:.6g}",
+        f"size_power = {power:.6g}",
+        f"size_speed_power = {speed_power:.6g}",
+        f"size_rel_sigma = {rel_sigma:.6g}  # rms relative error of the size from one window",
+        f"size_windows = {len(use)}",
+    ]
+
+
 def main(argv: list[str] | None = None) -> int:
     """Simulate, measure the features, write the calibration."""
     from pywinch.diagnosis.features import (
@@ -145,10 +193,11 @@ def main(argv: list[str] | None = None) -> int:
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         healthy = [w for ws in pool.map(_healthy, sorted(SCENARIOS.glob("*.toml"))) for w in ws]
         cases = [(f, s, k) for f in FULL for s in SIZES for k in range(len(OPERATING))]
+        cases += [(f, s, k) for f in DEFECTS for s in SIZE_SIZES for k in range(len(OPERATING))]
         faulted = list(pool.map(_faulted, cases))
     floors: dict[str, dict[str, float]] = {}
     for b in BEARINGS:
-        rows = np.array([w[2:] for w in healthy if w[0] == b.name])
+        rows = np.array([w[2:5] for w in healthy if w[0] == b.name])
         if len(rows) == 0:
             print(f"no healthy window of {b.name}", file=sys.stderr)
             return 1
@@ -177,8 +226,9 @@ def main(argv: list[str] | None = None) -> int:
             floor_own = floors[b.name][OWN_FEATURE[h]]
             rows = np.array(
                 [
-                    w[2:]
-                    for f, _, ws in faulted
+                    w[2:5]
+                    for f, s, ws in faulted
+                    if s in SIZES
                     if f == fault
                     for w in ws
                     if w[0] == b.name and w[1] > ONSET + 0.5
@@ -204,6 +254,8 @@ def main(argv: list[str] | None = None) -> int:
                 + ", "
                 + lines[-1]
             )
+            if h == "defect":
+                lines += _size_relation(fault, faulted, b.name, floor_own)
             lines.append("")
     args.output.write_text("\n".join(lines), encoding="utf-8")
     print(f"wrote {args.output}")

@@ -60,10 +60,12 @@ __all__ = [
     "HYPOTHESES",
     "BearingFeatureStage",
     "BearingSpec",
+    "DefectSize",
     "FeatureCalibration",
     "FeatureCalibrationError",
     "FeatureVerdict",
     "FeatureWindow",
+    "SizeRelation",
     "load_feature_calibration",
     "window_features",
 ]
@@ -188,12 +190,46 @@ class HypothesisBounds:
 
 
 @dataclass(frozen=True)
+class SizeRelation:
+    """A bearing's outer-race defect size from its ball-pass feature, measured on the
+    plant: ``ball_pass = gain · L_d^power · |Ω|^speed_power`` (L_d [mm], Ω the shaft
+    speed [rev/s]); ``rel_sigma`` the rms relative error of the size one window gives,
+    over the calibration's operating points and sizes."""
+
+    gain: float
+    power: float
+    speed_power: float
+    rel_sigma: float
+
+    def size(self, ball_pass: float, speed: float) -> float:
+        """L_d [mm] of a window with feature ``ball_pass`` [N] at shaft ``speed`` [rev/s]."""
+        return float((ball_pass / (self.gain * abs(speed) ** self.speed_power)) ** (1 / self.power))
+
+
+@dataclass(frozen=True)
+class DefectSize:
+    """A race defect's size [mm] now from the feature windows since the detection: the
+    line through the windows' sizes at the latest window, ± 2σ (the calibration's
+    relative error, systematic: not reduced by averaging), and its trend per minute
+    (NaN with fewer than three windows)."""
+
+    fault: str
+    value: float
+    two_sigma: float
+    trend_per_min: float
+    trend_two_sigma: float
+    windows: int
+
+
+@dataclass(frozen=True)
 class FeatureCalibration:
-    """Healthy floors and per-hypothesis ratio bounds of every bearing (from the plant)."""
+    """Healthy floors and per-hypothesis ratio bounds of every bearing (from the plant),
+    and each bearing's defect-size relation (absent in older files)."""
 
     floors: Mapping[str, Mapping[str, float]]  # bearing -> feature -> healthy max [N]
     bounds: Mapping[str, Mapping[str, HypothesisBounds]]  # bearing -> hypothesis -> bounds
     source: str = ""
+    sizes: Mapping[str, SizeRelation] = field(default_factory=dict)  # bearing -> relation
 
     def rejects(self, bearing: str, hypothesis: str, w: FeatureWindow) -> str | None:
         """Why window ``w`` contradicts ``hypothesis`` on ``bearing`` (None: it does not)."""
@@ -453,6 +489,46 @@ class BearingFeatureStage:
                 out.append(FeatureVerdict(fault, b.name, h, len(windows), rejecting, reason))
         return out
 
+    def defect_sizes(
+        self, candidates: Iterable[str], since: float, until: float = math.inf
+    ) -> dict[str, DefectSize]:
+        """The size of every candidate race defect of a watched bearing, from the windows
+        that start after ``since`` and close by ``until`` whose ball-pass feature is above
+        ``FLOOR_MARGIN`` healthy floors (none: no size)."""
+        cal = self.calibration
+        out: dict[str, DefectSize] = {}
+        if cal is None:
+            return out
+        candidates = tuple(candidates)
+        for b in self.bearings:
+            fault = b.fault_of("defect")
+            relation = cal.sizes.get(b.name)
+            if fault not in candidates or relation is None:
+                continue
+            floor = FLOOR_MARGIN * cal.floors[b.name]["ball_pass"]
+            rows = [
+                (w.time, relation.size(w.ball_pass, w.revolutions / w.duration))
+                for w in self.windows[b.name]
+                if w.time - w.duration >= since and w.time <= until and w.ball_pass > floor
+            ]
+            if not rows:
+                continue
+            t = np.array([r[0] for r in rows])
+            v = np.array([r[1] for r in rows])
+            trend = trend_2s = math.nan
+            value = float(v.mean())
+            if len(rows) >= 3 and float(np.ptp(t)) > 0.0:
+                tc = t - t.mean()
+                slope = float((tc * (v - v.mean())).sum() / (tc * tc).sum())
+                rest = v - v.mean() - slope * tc
+                var = float((rest * rest).sum()) / (len(rows) - 2) / float((tc * tc).sum())
+                value = float(v.mean() + slope * tc[-1])
+                trend, trend_2s = 60.0 * slope, 120.0 * math.sqrt(var)
+            out[fault] = DefectSize(
+                fault, value, 2.0 * relation.rel_sigma * value, trend, trend_2s, len(rows)
+            )
+        return out
+
     def reset(self) -> None:
         """Forget the windows in progress (after a discontinuity)."""
         for buf in self._buffers.values():
@@ -496,7 +572,21 @@ def parse_feature_calibration(doc: Mapping[str, object], source: str) -> Feature
                 if k != OWN_FEATURE[h]
             }
             bounds[b.name][h] = HypothesisBounds(high)
-    return FeatureCalibration(floors, bounds, source)
+    sizes: dict[str, SizeRelation] = {}
+    for b in BEARINGS:
+        defect = doc[b.name]["defect"]  # type: ignore[index]
+        keys = ("size_gain", "size_power", "size_speed_power", "size_rel_sigma")
+        if not any(k in defect for k in keys):
+            continue
+        where = f"{source}: {b.name}.defect"
+        values = [defect.get(k) for k in keys]
+        if not all(isinstance(v, int | float) and math.isfinite(v) for v in values):
+            raise FeatureCalibrationError(f"{where}: {', '.join(keys)} must all be numbers")
+        gain, power, speed_power, rel = (float(v) for v in values)
+        if gain <= 0.0 or power <= 0.0 or rel < 0.0:
+            raise FeatureCalibrationError(f"{where}: size_gain and size_power must be > 0")
+        sizes[b.name] = SizeRelation(gain, power, speed_power, rel)
+    return FeatureCalibration(floors, bounds, source, sizes)
 
 
 def load_feature_calibration(path: str | Path | None = None) -> FeatureCalibration:

@@ -37,9 +37,10 @@ from pywinch.diagnosis.estimation import Estimate
 from pywinch.diagnosis.ranking import Ranking
 
 # The quantitative ranking the stage asks: (structural candidates, first detection, now)
-# → the ranking on the evidence since the change up to now and the leading candidate's
-# size estimate; None without evidence.
-Ranker = Callable[[tuple[str, ...], float, float], tuple[Ranking, Estimate | None] | None]
+# → the ranking on the evidence since the change up to now and the size estimate of each
+# ranked candidate (so that a leader the bearing features reject hands over to the next
+# one with its size); None without evidence.
+Ranker = Callable[[tuple[str, ...], float, float], tuple[Ranking, Mapping[str, Estimate]] | None]
 
 __all__ = [
     "Isolation",
@@ -61,6 +62,11 @@ SENSOR_LOST = int(AlarmIsolation.sensor_lost)
 OUTCOMES = tuple(m.name for m in sorted(AlarmIsolation))
 
 
+def _finite(x: float) -> float | None:
+    """``x``, or None where it is not a number (JSON has no NaN)."""
+    return x if math.isfinite(x) else None
+
+
 @dataclass(frozen=True)
 class Isolation:
     """Result of isolation: outcome code (DBC alarm_isolation) and candidate faults."""
@@ -76,7 +82,8 @@ class Isolation:
 
     def ranking_record(self) -> dict[str, Any]:
         """The ranking's part of a JSON alarm record: ``leading``, ``confidence`` and
-        ``estimate`` {value, sigma2 (two sigma), unit, trend (per minute)} or None."""
+        ``estimate`` {value, sigma2 (two sigma), unit, trend (per minute; None: not
+        known)} or None."""
         est = self.estimate
         estimate: dict[str, Any] | None = None
         if est is not None and est.estimated and math.isfinite(est.value):
@@ -86,8 +93,8 @@ class Isolation:
                 "value": est.value,
                 "sigma2": est.two_sigma,
                 "unit": est.unit,
-                "trend": est.trend_per_min,
-                "trend_sigma2": est.trend_two_sigma,
+                "trend": _finite(est.trend_per_min),
+                "trend_sigma2": _finite(est.trend_two_sigma),
                 "absolute": est.absolute,
                 "absolute_unit": est.absolute_unit if est.absolute is not None else None,
             }
@@ -172,8 +179,18 @@ def ranked_isolation(
     return Isolation(ISOLATED if len(kept) == 1 else FAULT_GROUP, kept, (), lead, conf, estimate)
 
 
-def without(base: Isolation, rejected: AbstractSet[str]) -> Isolation:
-    """``base`` with the ``rejected`` candidates removed (none left: unexplained)."""
+def without(
+    base: Isolation,
+    rejected: AbstractSet[str],
+    ranking: Ranking | None = None,
+    estimates: Mapping[str, Estimate] | None = None,
+) -> Isolation:
+    """``base`` with the ``rejected`` candidates removed (none left: unexplained).
+
+    With the ``ranking`` ``base`` came from, the leader is the best-ranked candidate left
+    (the next one when the features reject the ranking's leader), its confidence the AIC
+    weight renormalised over the candidates left, its size from ``estimates`` (the
+    ranker's, or the features' for a race defect)."""
     if base.outcome not in (ISOLATED, FAULT_GROUP) or not rejected & set(base.candidates):
         return base
     kept = tuple(f for f in base.candidates if f not in rejected)
@@ -186,9 +203,20 @@ def without(base: Isolation, rejected: AbstractSet[str]) -> Isolation:
         candidates=kept,
         complete=complete,
     )
-    if base.leading in rejected:  # the ranking's leader is gone: no leader named
-        out = replace(out, leading=None, confidence=None, estimate=None)
-    return out
+    if base.leading is None:
+        return out
+    ranked = [f for f in ranking.ranked if f in kept] if ranking is not None else []
+    if not ranked:  # the ranking's survivors are all gone: no leader named
+        return replace(out, leading=None, confidence=None, estimate=None)
+    assert ranking is not None
+    lead = ranked[0]
+    total = sum(ranking.confidence.get(f, 0.0) for f in ranked) or 1.0
+    estimate = (estimates or {}).get(lead)
+    if lead == base.leading and estimate is None:
+        estimate = base.estimate
+    return replace(
+        out, leading=lead, confidence=ranking.confidence.get(lead, 0.0) / total, estimate=estimate
+    )
 
 
 @dataclass(frozen=True)
@@ -232,6 +260,9 @@ class IsolationStage:
         self.fired: frozenset[str] = frozenset()
         self.first_detection: float | None = None  # since the last acknowledge
         self.rejected: dict[str, str] = {}
+        self.estimates: dict[str, Estimate] = {}  # the latest ranking's, per candidate
+        # the bearing features' sizes (race defects: no window-mean model)
+        self.feature_estimates: dict[str, Estimate] = {}
 
     def _base(
         self, fired: frozenset[str], time: float, keep: bool = False
@@ -249,9 +280,13 @@ class IsolationStage:
         ranked = self.ranker(structural.candidates, self.first_detection, time)
         if ranked is None:  # no evidence (yet, or in the kept windows)
             return (self.base, self.ranking) if keep else (structural, None)
-        ranking, estimate = ranked
+        ranking, estimates = ranked
+        self.estimates = dict(estimates)
         if not ranking.ranked:  # unexplained by any single candidate: the structure's set
             return structural, ranking
+        lead = ranking.leading
+        sizes = {**estimates, **self.feature_estimates}
+        estimate = sizes.get(lead) if lead is not None else None
         return ranked_isolation(ranking, self.faults, estimate), ranking
 
     def update(self, detections: Iterable[DetectionEvent]) -> list[IsolationEvent]:
@@ -262,7 +297,7 @@ class IsolationStage:
                 self.first_detection = det.time
             self.fired = det.fired
             self.base, self.ranking = self._base(det.fired, det.time)
-            self.current = without(self.base, set(self.rejected))
+            self.current = self._refined(set(self.rejected))
             out.append(IsolationEvent(det.time, self.current, det.fired, det, None, self.ranking))
         return out
 
@@ -272,7 +307,7 @@ class IsolationStage:
         if self.first_detection is None or self.ranker is None:
             return []
         self.base, self.ranking = self._base(self.fired, time, keep=True)
-        current = without(self.base, set(self.rejected))
+        current = self._refined(set(self.rejected))
         # an event when the isolation changes, or when the ranking first names a leader
         # (and its size) for it; the latest ranking and estimate are current either way
         named = self.current.leading is None and current.leading is not None
@@ -282,11 +317,24 @@ class IsolationStage:
             return []
         return [IsolationEvent(time, current, self.fired, None, None, self.ranking)]
 
-    def refine(self, time: float, rejected: Mapping[str, str]) -> list[IsolationEvent]:
-        """The bearing features' rejections now (fault → reason): an event if the
-        isolation changes."""
+    def _refined(self, rejected: AbstractSet[str]) -> Isolation:
+        """``base`` without the ``rejected`` candidates, its leader the best left."""
+        return without(
+            self.base, rejected, self.ranking, {**self.estimates, **self.feature_estimates}
+        )
+
+    def refine(
+        self,
+        time: float,
+        rejected: Mapping[str, str],
+        sizes: Mapping[str, Estimate] | None = None,
+    ) -> list[IsolationEvent]:
+        """The bearing features' rejections now (fault → reason), and their size
+        estimates of the race defects (``sizes``): an event if the isolation changes."""
         self.rejected = dict(rejected)
-        refined = without(self.base, set(rejected))
+        if sizes is not None:
+            self.feature_estimates = dict(sizes)
+        refined = self._refined(set(rejected))
         if refined == self.current:
             return []
         self.current = refined
@@ -300,3 +348,5 @@ class IsolationStage:
         self.fired = frozenset()
         self.first_detection = None
         self.rejected = {}
+        self.estimates = {}
+        self.feature_estimates = {}

@@ -58,7 +58,7 @@ from pywinch.diagnosis.decoder import MeasurementDecoder, decode_numbers
 from pywinch.diagnosis.design import Calibration, DiagnosisDesign
 from pywinch.diagnosis.detection import DetectionEvent, DetectionStage, WindowResult
 from pywinch.diagnosis.estimation import Estimate, estimate
-from pywinch.diagnosis.features import BearingFeatureStage, FeatureCalibration
+from pywinch.diagnosis.features import BearingFeatureStage, DefectSize, FeatureCalibration
 from pywinch.diagnosis.integrity import (
     PASS,
     RESTART,
@@ -394,21 +394,19 @@ class Diagnoser:
 
     def _rank(
         self, candidates: tuple[str, ...], first: float, now: float
-    ) -> tuple[Ranking, Estimate | None] | None:
+    ) -> tuple[Ranking, dict[str, Estimate]] | None:
         """The ranking of ``candidates`` on the evidence from SETTLE s after the first
-        detection (the onset transient settled) up to ``now``, and the leading
+        detection (the onset transient settled) up to ``now``, and every ranked
         candidate's size now."""
         assert self.ranking is not None
         ranked = self.ranking.rank(candidates, first + SETTLE, now)
         if ranked is None:
             return None
         ranking, ev = ranked
-        lead = ranking.leading
-        if lead is None:
-            return ranking, None
-        fs = self.ranking.table.faults[lead]
         dt = float(ev.time[-1] - ev.time.mean())
-        return ranking, estimate(ranking.fits[lead], fs, self.residual_stage.model, dt)
+        table = self.ranking.table.faults
+        model = self.residual_stage.model
+        return ranking, {f: estimate(ranking.fits[f], table[f], model, dt) for f in ranking.ranked}
 
     def _isolate_in_time_order(
         self,
@@ -442,7 +440,27 @@ class Diagnoser:
         since = iso.first_detection - FEATURE_LEAD
         verdicts = self.features.verdicts(bearing, since, until=time)
         rejected = {v.fault: v.reason for v in verdicts if v.rejected}
-        self.isolations += iso.refine(time, rejected)
+        sizes = {
+            f: self._defect_estimate(d)
+            for f, d in self.features.defect_sizes(bearing, since, until=time).items()
+        }
+        self.isolations += iso.refine(time, rejected, sizes)
+
+    def _defect_estimate(self, size: DefectSize) -> Estimate:
+        """A race defect's size from the bearing features, as the ranking's estimates."""
+        quantity, unit = size.fault, "mm"
+        if self.ranking is not None and size.fault in self.ranking.table.faults:
+            fs = self.ranking.table.faults[size.fault]
+            quantity, unit = fs.quantity, fs.report_unit
+        return Estimate(
+            size.fault,
+            quantity,
+            unit,
+            size.value,
+            size.two_sigma,
+            size.trend_per_min,
+            size.trend_two_sigma,
+        )
 
     # ---- outputs and state ---------------------------------------------------------------
     def take_integrity_events(self) -> list[IntegrityEvent]:

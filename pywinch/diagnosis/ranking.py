@@ -25,9 +25,10 @@ confidences p_f = e^{−ΔAIC/2} / Σ; none → ``unexplained`` with the two clo
 Sign-constrained faults (a loss, a friction increase) fitted with the wrong sign are
 fitted at θ = 0. Race defects (model ``feature``) have no window-mean model: they stay
 candidates while every residual outside their bearing's pair is consistent with zero, and
-are ranked level with the best (their confidence comes from bearing features, a later
-step). A candidate is excluded only by one of these tests: a residual that is slower or
-less sensitive never excludes anything, because its prediction is quantitative.
+are ranked level with the best, after the modelled candidates of the same AIC (they never
+lead on the window means; their own evidence is the bearing features). A candidate is
+excluded only by one of these tests: a residual that is slower or less sensitive never
+excludes anything, because its prediction is quantitative.
 """
 
 from __future__ import annotations
@@ -43,7 +44,12 @@ import numpy.typing as npt
 from pywinch.contract import AlarmIsolation
 from pywinch.diagnosis.design import Calibration
 from pywinch.diagnosis.model import WinchModel
-from pywinch.diagnosis.sensitivity import FaultSensitivity, RegressorBank, SensitivityTable
+from pywinch.diagnosis.sensitivity import (
+    FaultSensitivity,
+    RegressorBank,
+    SensitivityTable,
+    secant_regressors,
+)
 
 __all__ = [
     "ALPHA",
@@ -69,6 +75,7 @@ RATIO = 1000.0  # likelihood ratio of the relative (AIC) test
 EPS = 0.05  # relative error of a table prediction, fully correlated over the evidence
 EPS_W = 0.02  # relative shape error per batch
 BATCH = 5  # windows per batch
+SECANT_ITERATIONS = 3  # fixed-point steps of a probe bias's secant response
 # Each bearing's residual pair (the defect candidates' only residuals).
 DEFECT_PAIRS = {"f5": ("r20", "r21"), "f14": ("r38", "r39")}
 
@@ -144,15 +151,34 @@ class Ranking:
         return self.ranked[0] if self.ranked else None
 
 
-def _columns(fs: FaultSensitivity, ev: Evidence, sigma: Mapping[str, float]) -> list[FloatArray]:
-    """The candidate's response per unit parameter, (nb·M) columns of σ units."""
+def _regressor(ev: Evidence, residual: str, name: str, at: FloatArray | None) -> FloatArray:
+    """A regressor's batch means; one with secants (a bearing stiffness) is the secant at
+    the bias ``at`` of each batch (None: the tangent), interpolated on the grid."""
+    secants = secant_regressors(name)
+    if at is None or not secants:
+        return ev.regressors[(residual, name)]
+    grid = np.array([g for g, _ in secants])
+    rows = np.stack([ev.regressors[(residual, n)] for _, n in secants])
+    g = np.clip(at, grid[0], grid[-1])
+    j = np.clip(np.searchsorted(grid, g), 1, len(grid) - 1)
+    w = (g - grid[j - 1]) / (grid[j] - grid[j - 1])
+    cols = np.arange(rows.shape[1])
+    out: FloatArray = rows[j - 1, cols] * (1.0 - w) + rows[j, cols] * w
+    return out
+
+
+def _columns(
+    fs: FaultSensitivity, ev: Evidence, sigma: Mapping[str, float], at: FloatArray | None = None
+) -> list[FloatArray]:
+    """The candidate's response per unit parameter, (nb·M) columns of σ units (``at``:
+    the parameter per batch, where the response is not linear in it)."""
     nb, m = ev.z.shape
     idx = {r: k for k, r in enumerate(ev.residuals)}
 
     def pred(residual: str, regs: Sequence[str], coef: Sequence[float]) -> FloatArray:
         return (
             sum(
-                (c * ev.regressors[(residual, p)] for c, p in zip(coef, regs, strict=True)),
+                (c * _regressor(ev, residual, p, at) for c, p in zip(coef, regs, strict=True)),
                 np.zeros(nb),
             )
             / sigma[residual]
@@ -239,13 +265,24 @@ def _fit(
     cols = _columns(fs, ev, sigma)
     if not cols:
         return None
-    tt = np.repeat((ev.time - ev.time.mean())[:, None], m, axis=1).ravel()
-    x = np.column_stack(cols + ([c * tt for c in cols] if nb > 1 else []))
-    theta, rss, cov = _gls(y, x, nb, m, white, q, None)
-    for _ in range(2):  # model error scales with the prediction
-        pred = x @ theta
-        dvar = white + (EPS_W * pred.reshape(nb, m)) ** 2
-        theta, rss, cov = _gls(y, x, nb, m, dvar, q, EPS * pred)
+    t_rel = ev.time - ev.time.mean()
+    tt = np.repeat(t_rel[:, None], m, axis=1).ravel()
+
+    def solve(cols: list[FloatArray]) -> tuple[FloatArray, FloatArray, float, FloatArray]:
+        x = np.column_stack(cols + ([c * tt for c in cols] if nb > 1 else []))
+        theta, rss, cov = _gls(y, x, nb, m, white, q, None)
+        for _ in range(2):  # model error scales with the prediction
+            pred = x @ theta
+            dvar = white + (EPS_W * pred.reshape(nb, m)) ** 2
+            theta, rss, cov = _gls(y, x, nb, m, dvar, q, EPS * pred)
+        return x, theta, rss, cov
+
+    x, theta, rss, cov = solve(cols)
+    if fs.model == "linear" and any(secant_regressors(p) for e in fs.entries for p in e.regressors):
+        # a probe bias: the response is the secant at the bias itself (fixed point)
+        for _ in range(SECANT_ITERATIONS):
+            at = theta[0] + (theta[1] * t_rel if len(theta) > 1 else 0.0)
+            x, theta, rss, cov = solve(_columns(fs, ev, sigma, np.asarray(at, dtype=np.float64)))
     k = x.shape[1]
     if fs.sign > 0 and fs.model == "linear" and theta[0] < 0:  # physics: θ ≥ 0
         _, rss, _ = _gls(y, np.zeros((len(y), 0)), nb, m, white, q, None)
@@ -293,7 +330,13 @@ def rank(
         return Ranking(UNEXPLAINED, (), {}, fits, tuple(closest))
     best = min((fits[f].aic for f in ranked_pool if math.isfinite(fits[f].aic)), default=0.0)
     aic = {f: (best if not math.isfinite(fits[f].aic) else fits[f].aic) for f in ok}
-    keep = sorted((f for f in ok if aic[f] - best <= 2 * math.log(ratio)), key=lambda f: aic[f])
+    # a race defect, ranked level with the best for want of a window-mean model, never
+    # leads ahead of a candidate whose model explains the evidence as well (its own
+    # evidence is the bearing features, which may leave it alone in the set)
+    keep = sorted(
+        (f for f in ok if aic[f] - best <= 2 * math.log(ratio)),
+        key=lambda f: (aic[f], table.faults[f].model == "feature"),
+    )
     w = {f: math.exp(-0.5 * (aic[f] - best)) for f in keep}
     total = sum(w.values()) or 1.0
     outcome = ISOLATED if len(keep) == 1 else FAULT_GROUP

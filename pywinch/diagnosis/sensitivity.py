@@ -44,6 +44,7 @@ __all__ = [
     "REGRESSORS",
     "SCHEMA",
     "SCHEMA_VERSION",
+    "SECANT_GRID",
     "Entry",
     "FaultSensitivity",
     "Regressor",
@@ -53,6 +54,8 @@ __all__ = [
     "default_sensitivity_path",
     "load_sensitivity",
     "regressor_signals",
+    "secant_name",
+    "secant_regressors",
     "sensitivity_text",
     "validate_table",
 ]
@@ -99,6 +102,32 @@ def _stiffness(
     assert fy0 is not None and fy1 is not None
     scale = 1e-6 / _STIFF_STEP  # per µm (the probes' unit)
     return (fx1 - fx0) * scale, (fy1 - fy0) * scale
+
+
+# A probe bias g moves a bearing's measured position by g: its exact response is the secant
+# F(p_m) − F(p_m − g) of the contact forces, not the tangent ∂F/∂p · g. The tangent fails
+# where a ball is at the edge of contact — at hold with a loaded ball at the bottom, the
+# side balls' x stiffness is near zero at the measured position while a bias of 0.2 µm
+# lifts or presses one of them (measured: tangent 3.6 σ/µm, response 68 σ/µm). The secant
+# stiffness is kept on this grid of biases [µm] (0: the tangent itself) and interpolated at
+# the fitted bias (ranking.py); beyond the grid's ends, its last value.
+SECANT_GRID = (-0.8, -0.4, -0.2, -0.1, -0.05, 0.0, 0.05, 0.1, 0.2, 0.4, 0.8)
+
+
+def _secant(
+    meas: Mapping[str, FloatArray], m: WinchModel, bearing: str, axis: str, g: float
+) -> tuple[FloatArray, FloatArray]:
+    """([F_x(p) − F_x(p − g e)] / g, the same for F_y) of a bearing's healthy contact
+    forces at the measured position p, e the probe's axis, g [µm] [N/µm]."""
+    xs, ys, shaft = (
+        ("x_inn", "y_inn", "theta_r") if bearing == "1" else ("x_inn2", "y_inn2", "theta_d")
+    )
+    x, y = 1e-6 * meas[xs], 1e-6 * meas[ys]
+    fx0, fy0 = _bearing_forces(x, y, meas[shaft], m)
+    dx, dy = (1e-6 * g, 0.0) if axis == "x" else (0.0, 1e-6 * g)
+    fx1, fy1 = _bearing_forces(x - dx, y - dy, meas[shaft], m)
+    assert fy0 is not None and fy1 is not None
+    return (fx0 - fx1) / g, (fy0 - fy1) / g
 
 
 def _ones(meas: Mapping[str, FloatArray], m: WinchModel) -> FloatArray:
@@ -257,6 +286,50 @@ REGRESSORS: dict[str, Regressor] = {
 }
 
 
+# The bearing stiffness regressors that have secants: (bearing, probe axis, force index).
+_SECANT_OF = {
+    "k1_xx": ("1", "x", 0),
+    "k1_yx": ("1", "x", 1),
+    "k2_xy": ("2", "y", 0),
+    "k2_yy": ("2", "y", 1),
+}
+
+
+def secant_name(regressor: str, g: float) -> str:
+    """The registered name of ``regressor``'s secant over a bias ``g`` [µm] (g = 0: the
+    regressor itself)."""
+    return regressor if g == 0.0 else f"{regressor}@{g:+g}"
+
+
+def secant_regressors(regressor: str) -> tuple[tuple[float, str], ...]:
+    """(g, name) of ``regressor``'s secants on :data:`SECANT_GRID` (none: it has none)."""
+    if regressor not in _SECANT_OF:
+        return ()
+    return tuple((g, secant_name(regressor, g)) for g in SECANT_GRID)
+
+
+def _secant_regressor(base: str, g: float) -> Regressor:
+    bearing, axis, k = _SECANT_OF[base]
+    reg = REGRESSORS[base]
+    return Regressor(
+        secant_name(base, g),
+        f"secant of {base} over a {g:+g} µm bias [N/µm]",
+        reg.measurements,
+        0,
+        lambda y, m: _secant(y, m, bearing, axis, g)[k],
+    )
+
+
+REGRESSORS.update(
+    {
+        secant_name(base, g): _secant_regressor(base, g)
+        for base in _SECANT_OF
+        for g in SECANT_GRID
+        if g != 0.0
+    }
+)
+
+
 def regressor_signals(
     meas: Mapping[str, FloatArray], model: WinchModel, names: Sequence[str]
 ) -> dict[str, FloatArray]:
@@ -357,11 +430,14 @@ class SensitivityTable:
     source: str = ""
 
     def pairs(self) -> list[tuple[str, str]]:
-        """Every (residual, regressor) the table needs, in table order."""
+        """Every (residual, regressor) the table needs, in table order (with the secants
+        of the bearing stiffness regressors, :data:`SECANT_GRID`)."""
         out: list[tuple[str, str]] = []
         for fs in self.faults.values():
             for e in fs.entries:
-                out += [(e.residual, phi) for phi in e.regressors]
+                for phi in e.regressors:
+                    out.append((e.residual, phi))
+                    out += [(e.residual, name) for _, name in secant_regressors(phi)]
         return list(dict.fromkeys(out))
 
 
