@@ -46,6 +46,9 @@ SIZES = (1.0, 0.5, 1.0 / 3.0)
 # the defect-size relation is also measured at a tenth (its range, 1/10..1 of full)
 SIZE_SIZES = (0.1,)
 DEFECTS = ("f5", "f14")
+# the size relation is fitted on the windows whose ball-pass feature is this far above its
+# floor (twice the decision's FLOOR_MARGIN: the healthy noise is then a small part of it)
+SIZE_ABOVE_FLOOR = 4.0
 OPERATING = (  # (profile, payload [kg], initial depth [m])
     ({"kind": CmdProfile.constant_speed.name, "speed": 0.3}, 15.0, 5.0),
     ({"kind": CmdProfile.constant_speed.name, "speed": 0.7}, 35.0, 4.0),
@@ -144,7 +147,7 @@ def _size_relation(
             if w[0] == bearing and w[1] > ONSET + 0.5
         ]
     )
-    use = rows[rows[:, 1] > OWN_ABOVE_FLOOR * floor]
+    use = rows[rows[:, 1] > SIZE_ABOVE_FLOOR * floor]
     design = np.column_stack([np.ones(len(use)), np.log(use[:, 0]), np.log(use[:, 2])])
     coef, *_ = np.linalg.lstsq(design, np.log(use[:, 1]), rcond=None)
     gain, power, speed_power = math.exp(coef[0]), float(coef[1]), float(coef[2])

@@ -75,7 +75,14 @@ RATIO = 1000.0  # likelihood ratio of the relative (AIC) test
 EPS = 0.05  # relative error of a table prediction, fully correlated over the evidence
 EPS_W = 0.02  # relative shape error per batch
 BATCH = 5  # windows per batch
+MIN_NOISE_BATCHES = 8  # batches needed to estimate a residual's noise from the data
 SECANT_ITERATIONS = 3  # fixed-point steps of a probe bias's secant response
+# The sensitivity table certifies that a fault at its full size moves no residual outside
+# its entries by more than this [σ] (tools/make_sensitivity.py, OUTSIDE_LIMIT): f1 at hold
+# moves the bearing residuals by up to 1.4 σ through the changed current loop. Unmodelled,
+# such a response rejects its own true fault once the evidence is long (R_s at 15.6 Ω held
+# for 10 s: RSS 218 on 88 degrees of freedom in the last 2.4 s alone).
+OUTSIDE = 1.5
 # Each bearing's residual pair (the defect candidates' only residuals).
 DEFECT_PAIRS = {"f5": ("r20", "r21"), "f14": ("r38", "r39")}
 
@@ -89,6 +96,35 @@ class Evidence:
     z: FloatArray  # (nb, M)
     regressors: Mapping[tuple[str, str], FloatArray]  # (nb,) each
     batch: int
+    # (M,) the variance of a batch mean per residual: 1/batch (the calibrated noise), or
+    # what the data show where larger (:func:`batch_noise`)
+    noise: FloatArray | None = None
+
+    def white(self, outside: npt.NDArray[np.bool_]) -> FloatArray:
+        """(nb, M) the batch-mean noise variances for a candidate: the calibrated 1/batch
+        on the residuals it models, the data's (where larger) on those ``outside``."""
+        nb, m = self.z.shape
+        base = np.full(m, 1.0 / self.batch)
+        if self.noise is not None:
+            base = np.where(outside, self.noise, base)
+        return np.broadcast_to(base, (nb, m)).copy()
+
+
+def batch_noise(z: FloatArray, batch: int) -> FloatArray:
+    """Per residual, the variance of a batch mean: the calibration's 1/batch, or the
+    data's where larger. A fault can raise the noise of a residual outside its table
+    entries without moving its mean (R_s tripled at hold makes the mesh residuals r12/r30
+    batch means 3x noisier), which the mean model (eq. 2) does not describe and would
+    count as misfit against the true fault. Estimated from successive differences by
+    their median (σ̂ = 1.4826 · median|Δz| / √2), so that steps and drifts of the mean do
+    not count; used only on the residuals outside a candidate's entries (on its own
+    residuals the modelled variation would pass for noise)."""
+    floor = np.full(z.shape[1], 1.0 / batch)
+    if len(z) < MIN_NOISE_BATCHES:
+        return floor
+    sd = 1.4826 * np.median(np.abs(np.diff(z, axis=0)), axis=0) / math.sqrt(2.0)
+    out: FloatArray = np.maximum(floor, sd * sd)
+    return out
 
 
 def evidence(
@@ -118,7 +154,7 @@ def evidence(
         k: np.asarray(v, dtype=np.float64)[idx].reshape(n, batch).mean(axis=1)
         for k, v in regressors.items()
     }
-    return Evidence(names, tb, zb, rb, batch)
+    return Evidence(names, tb, zb, rb, batch, batch_noise(zb, batch))
 
 
 @dataclass(frozen=True)
@@ -256,17 +292,26 @@ def _chi2_quantile(dof: int) -> float:
     return float(stats.chi2.ppf(1.0 - ALPHA, dof))
 
 
+def _largest_size(theta: FloatArray, n: int, t_rel: FloatArray) -> float:
+    """The largest |θ(t)| over the evidence (|(a, b)| for a two-parameter fault)."""
+    now = theta[:n, None] + (theta[n : 2 * n, None] * t_rel[None, :] if len(theta) > n else 0.0)
+    return float(np.max(np.sqrt((now * now).sum(axis=0))))
+
+
 def _fit(
     fault: str, fs: FaultSensitivity, ev: Evidence, sigma: Mapping[str, float], q: FloatArray
 ) -> CandidateFit | None:
     nb, m = ev.z.shape
     y = ev.z.ravel()
-    white = np.full((nb, m), 1.0 / ev.batch)
+    entries = {e.residual for e in fs.entries}
+    outside = np.array([r not in entries for r in ev.residuals])
+    white = ev.white(outside)
     cols = _columns(fs, ev, sigma)
     if not cols:
         return None
     t_rel = ev.time - ev.time.mean()
     tt = np.repeat(t_rel[:, None], m, axis=1).ravel()
+    n_par = 2 if fs.model == "phase" else 1
 
     def solve(cols: list[FloatArray]) -> tuple[FloatArray, FloatArray, float, FloatArray]:
         x = np.column_stack(cols + ([c * tt for c in cols] if nb > 1 else []))
@@ -274,7 +319,11 @@ def _fit(
         for _ in range(2):  # model error scales with the prediction
             pred = x @ theta
             dvar = white + (EPS_W * pred.reshape(nb, m)) ** 2
-            theta, rss, cov = _gls(y, x, nb, m, dvar, q, EPS * pred)
+            # the residuals outside the entries: the table's bound on their response
+            # (constant over the evidence, as the fault's size) is a nuisance
+            size = _largest_size(theta, n_par, t_rel) / fs.full
+            q_f = q + outside * (OUTSIDE * size) ** 2
+            theta, rss, cov = _gls(y, x, nb, m, dvar, q_f, EPS * pred)
         return x, theta, rss, cov
 
     x, theta, rss, cov = solve(cols)
@@ -297,7 +346,7 @@ def _defect_fit(fault: str, ev: Evidence, q: FloatArray) -> CandidateFit:
     nb = len(ev.z)
     keep = [k for k, r in enumerate(ev.residuals) if r not in DEFECT_PAIRS[fault]]
     z = ev.z[:, keep]
-    white = np.full(z.shape, 1.0 / ev.batch)
+    white = ev.white(np.ones(len(ev.residuals), dtype=bool))[:, keep]
     _, rss, _ = _gls(z.ravel(), np.zeros((z.size, 0)), nb, len(keep), white, q[keep], None)
     dof = max(z.size, 1)
     ok = rss <= _chi2_quantile(dof)
@@ -347,6 +396,7 @@ def rank(
 # fault's onset (a step the table's steady regressors do not model) have settled.
 SETTLE = 0.2
 KEEP = 30.0  # seconds of window results and regressors kept for the evidence
+MIN_SPAN = 2.0  # the shortest latest part of the evidence the ranking falls back to
 # The live ranking's likelihood ratio. Live, the ranking is asked again at every batch on
 # evidence growing to KEEP s, where the table's model error (correlated over the evidence)
 # accumulates: at 1000, a drum-encoder bias of a third of 20 LSB on a lower/hoist cycle
@@ -444,4 +494,17 @@ class RankingStage:
         ev = self.evidence(since, until)
         if ev is None:
             return None
-        return rank(ev, self.table, self.calibration, candidates, self.ratio), ev
+        ranking = rank(ev, self.table, self.calibration, candidates, self.ratio)
+        # θ(t) is a line over the evidence: a course that changed (a ramp that stopped)
+        # leaves every candidate unexplained on all of it. The evidence since the change
+        # of course is then the latest part: halves of it, down to MIN_SPAN s.
+        span = 0.5 * (until - since)
+        while not ranking.ranked and span >= MIN_SPAN:
+            recent = self.evidence(until - span, until)
+            if recent is None:
+                break
+            again = rank(recent, self.table, self.calibration, candidates, self.ratio)
+            if again.ranked:
+                return again, recent
+            span *= 0.5
+        return ranking, ev
