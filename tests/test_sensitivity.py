@@ -140,3 +140,31 @@ def test_the_table_predicts_a_response_on_an_unseen_operating_run() -> None:
                 continue  # too small to judge here
             err = np.sqrt(np.mean((actual - pred) ** 2)) / np.sqrt(np.mean(actual**2))
             assert err < max(2 * e.rel_error, 0.05), (fault, e.residual, err)
+
+
+def test_a_probe_bias_secant_is_the_exact_contact_force_change() -> None:
+    """The secant regressors are (F(p) − F(p − g))/g of the healthy contact forces at the
+    measured position; at hold with a ball at the bottom (a side ball at the edge of
+    contact) the tangent is far from it, the secant is exact by construction."""
+    from pywinch.diagnosis.residuals import _bearing_forces
+    from pywinch.diagnosis.sensitivity import SECANT_GRID, regressor_signals, secant_name
+
+    m = nominal_model()
+    n = 3
+    # the cage puts a ball at the bottom (270°): the balls at 0° and 180° barely touch
+    meas = {
+        "x_inn": np.array([0.0, 0.05, -0.05]),
+        "y_inn": np.full(n, -8.0),
+        "theta_r": np.zeros(n),
+    }
+    g = 0.2
+    assert g in SECANT_GRID
+    sig = regressor_signals(meas, m, ["k1_xx", secant_name("k1_xx", g), secant_name("k1_yx", g)])
+    x, y = 1e-6 * meas["x_inn"], 1e-6 * meas["y_inn"]
+    fx0, fy0 = _bearing_forces(x, y, meas["theta_r"], m)
+    fx1, fy1 = _bearing_forces(x - 1e-6 * g, y, meas["theta_r"], m)
+    assert fy0 is not None and fy1 is not None
+    np.testing.assert_allclose(sig[secant_name("k1_xx", g)] * g, fx0 - fx1, rtol=1e-12)
+    np.testing.assert_allclose(sig[secant_name("k1_yx", g)] * g, fy0 - fy1, rtol=1e-12)
+    # the tangent at the measured position misses the response by far more than 20 %
+    assert np.any(np.abs(sig["k1_xx"] * g / (fx0 - fx1) - 1.0) > 0.2)
