@@ -98,14 +98,16 @@ HOLD = {"kind": "hold"}
 def test_a_probe_bias_at_hold_is_sized_within_20_percent(
     fault: FaultEvent, m_pl: float, seed: int
 ) -> None:
-    """At hold the bearing's group stays a group (no feature window closes), the probe bias
-    leads it and is sized from the secant of the contact forces: the tangent made f7's
-    20 LSB come out 1.41 µm (+600 %) and dropped it from the set."""
+    """At hold the bearing's group stays a group (no feature window closes: a constant
+    unbalance force and a probe bias are one hypothesis at standstill), the probe bias is
+    in it and is sized from the secant of the contact forces: the tangent made f7's 20 LSB
+    come out 1.41 µm (+600 %) and dropped it from the set. The defect never leads."""
     iso, sizes = _live(fault, HOLD, m_pl, seed)
+    bearing = {"f7": ("f6", "f7"), "f13": ("f13", "f15")}[fault.fault]
     assert fault.fault in iso.candidates
-    assert iso.leading == fault.fault
+    assert iso.leading in bearing
+    assert sizes[fault.fault].unit == "µm"
     assert sizes[fault.fault].value == pytest.approx(0.2, rel=0.2)
-    assert iso.estimate is not None and iso.estimate.unit == "µm"
 
 
 @pytest.mark.slow

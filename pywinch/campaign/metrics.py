@@ -232,7 +232,11 @@ def compute_metrics(records: Sequence[Mapping[str, Any]], spec: CampaignSpec) ->
                     in_set[r["fault"]][c] += 1
 
     detected_all = [r for r in faulty if r["detected"]]
-    estimates = sum(1 for r in detected_all if (r.get("final") or {}).get("estimates"))
+    estimates = sum(
+        1
+        for r in detected_all
+        if (r.get("final") or {}).get("estimate") or (r.get("final") or {}).get("estimates")
+    )
     classified = sum(1 for r in faulty if r["detected"] and not r.get("false_alarms"))
     classified += sum(1 for r in healthy if not r.get("false_alarms"))
     sim_h = sum(float(r["duration"]) for r in ok) / 3600.0

@@ -42,7 +42,7 @@ __all__ = ["LEVELS", "isolation_record", "run_case"]
 LEVELS = (0.25, 0.5, 0.75)
 #: Fields a richer isolation may carry (ranked candidates, confidence, size estimates);
 #: recorded when present, None when not.
-_OPTIONAL = ("leading", "confidence", "confidences", "estimates", "significance")
+_OPTIONAL = ("leading", "confidence", "confidences", "estimate", "estimates", "significance")
 _ALARM_KINDS = ("raised", "updated")
 
 

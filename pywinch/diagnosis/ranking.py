@@ -100,13 +100,14 @@ class Evidence:
     # what the data show where larger (:func:`batch_noise`)
     noise: FloatArray | None = None
 
-    def white(self, outside: npt.NDArray[np.bool_]) -> FloatArray:
+    def white(self, outside: npt.NDArray[np.bool_], allowed: float = 0.0) -> FloatArray:
         """(nb, M) the batch-mean noise variances for a candidate: the calibrated 1/batch
-        on the residuals it models, the data's (where larger) on those ``outside``."""
+        on the residuals it models; on those ``outside``, the data's where larger, by at
+        most ``allowed`` (the variance the candidate may add there)."""
         nb, m = self.z.shape
         base = np.full(m, 1.0 / self.batch)
-        if self.noise is not None:
-            base = np.where(outside, self.noise, base)
+        if self.noise is not None and allowed > 0.0:
+            base = np.where(outside, np.minimum(self.noise, base + allowed), base)
         return np.broadcast_to(base, (nb, m)).copy()
 
 
@@ -118,7 +119,9 @@ def batch_noise(z: FloatArray, batch: int) -> FloatArray:
     count as misfit against the true fault. Estimated from successive differences by
     their median (σ̂ = 1.4826 · median|Δz| / √2), so that steps and drifts of the mean do
     not count; used only on the residuals outside a candidate's entries (on its own
-    residuals the modelled variation would pass for noise)."""
+    residuals the modelled variation would pass for noise), and there by no more than
+    the table's bound on what the candidate does to them (``OUTSIDE`` σ at full size):
+    a candidate of size zero explains no one's noise."""
     floor = np.full(z.shape[1], 1.0 / batch)
     if len(z) < MIN_NOISE_BATCHES:
         return floor
@@ -305,7 +308,7 @@ def _fit(
     y = ev.z.ravel()
     entries = {e.residual for e in fs.entries}
     outside = np.array([r not in entries for r in ev.residuals])
-    white = ev.white(outside)
+    white = ev.white(outside)  # the calibrated noise, until there is a size
     cols = _columns(fs, ev, sigma)
     if not cols:
         return None
@@ -318,11 +321,13 @@ def _fit(
         theta, rss, cov = _gls(y, x, nb, m, white, q, None)
         for _ in range(2):  # model error scales with the prediction
             pred = x @ theta
-            dvar = white + (EPS_W * pred.reshape(nb, m)) ** 2
             # the residuals outside the entries: the table's bound on their response
-            # (constant over the evidence, as the fault's size) is a nuisance
+            # (constant over the evidence, as the fault's size) is a nuisance, and their
+            # noise may be the data's up to that bound
             size = _largest_size(theta, n_par, t_rel) / fs.full
-            q_f = q + outside * (OUTSIDE * size) ** 2
+            bound = (OUTSIDE * size) ** 2
+            dvar = ev.white(outside, bound) + (EPS_W * pred.reshape(nb, m)) ** 2
+            q_f = q + outside * bound
             theta, rss, cov = _gls(y, x, nb, m, dvar, q_f, EPS * pred)
         return x, theta, rss, cov
 
@@ -346,7 +351,7 @@ def _defect_fit(fault: str, ev: Evidence, q: FloatArray) -> CandidateFit:
     nb = len(ev.z)
     keep = [k for k, r in enumerate(ev.residuals) if r not in DEFECT_PAIRS[fault]]
     z = ev.z[:, keep]
-    white = ev.white(np.ones(len(ev.residuals), dtype=bool))[:, keep]
+    white = ev.white(np.ones(len(ev.residuals), dtype=bool))[:, keep]  # calibrated
     _, rss, _ = _gls(z.ravel(), np.zeros((z.size, 0)), nb, len(keep), white, q[keep], None)
     dof = max(z.size, 1)
     ok = rss <= _chi2_quantile(dof)
