@@ -83,7 +83,7 @@ def _live(
     return iso.current, {**iso.estimates, **iso.feature_estimates}
 
 
-HOLD = {"kind": "hold"}
+HOLD: dict[str, object] = {"kind": "hold"}
 
 
 @pytest.mark.slow
@@ -185,7 +185,7 @@ def test_a_rejected_leader_hands_over_to_the_next_ranked_with_its_size() -> None
     from pywinch.diagnosis.isolation import FAULT_GROUP, without
     from pywinch.diagnosis.ranking import Ranking
 
-    ranking = Ranking(FAULT_GROUP, ("f6", "f7", "f5"), {"f6": 0.6, "f7": 0.3, "f5": 0.1}, {})
+    ranking = Ranking("fault_group", ("f6", "f7", "f5"), {"f6": 0.6, "f7": 0.3, "f5": 0.1}, {})
     base = Isolation(FAULT_GROUP, ("f5", "f6", "f7"), (), "f6", 0.6, _est("f6", 1.0))
     sizes = {"f6": _est("f6", 1.0), "f7": _est("f7", 0.2), "f5": _est("f5", 0.5)}
     out = without(base, {"f6"}, ranking, sizes)
@@ -209,7 +209,7 @@ def test_a_race_defect_never_leads_a_tie() -> None:
     rng = np.random.default_rng(5)
     names = ("r20", "r21", "r12")
     n = 40
-    t = np.arange(n) * 0.05
+    t = np.arange(n, dtype=np.float64) * 0.05
     raw = {r: cal.residuals[r].mean + cal.residuals[r].sigma * rng.normal(0, 1, n) for r in names}
     regs = {p: np.ones(n) for p in table.pairs() if p[0] in names}
     ev = evidence(t, raw, regs, cal)
