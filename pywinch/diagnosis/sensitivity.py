@@ -32,8 +32,9 @@ from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
+from scipy import signal
 
-from pywinch.diagnosis.filters import DerivativeFilter, FilterBank
+from pywinch.diagnosis.filters import DerivativeFilter
 from pywinch.diagnosis.model import WinchModel
 from pywinch.diagnosis.residuals import GENERATORS, _bearing_forces
 from pywinch.errors import Error
@@ -333,8 +334,48 @@ REGRESSORS.update(
 def regressor_signals(
     meas: Mapping[str, FloatArray], model: WinchModel, names: Sequence[str]
 ) -> dict[str, FloatArray]:
-    """The per-sample (unfiltered) regressors ``names`` from measurements in DBC units."""
-    return {n: np.asarray(REGRESSORS[n].compute(meas, model), dtype=np.float64) for n in names}
+    """The per-sample (unfiltered) regressors ``names`` from measurements in DBC units.
+
+    The secants of a bearing axis are computed together: one contact-force evaluation for
+    every bias of the grid (the same values as one by one)."""
+    out: dict[str, FloatArray] = {}
+    secants: dict[tuple[str, str], list[str]] = {}
+    for n in names:
+        base, _, g = n.partition("@")
+        if g and base in _SECANT_OF:
+            secants.setdefault(_SECANT_OF[base][:2], []).append(n)
+        else:
+            out[n] = np.asarray(REGRESSORS[n].compute(meas, model), dtype=np.float64)
+    for (bearing, axis), wanted in secants.items():
+        out |= _secants_of_axis(meas, model, bearing, axis, wanted)
+    return out
+
+
+def _secants_of_axis(
+    meas: Mapping[str, FloatArray], m: WinchModel, bearing: str, axis: str, names: list[str]
+) -> dict[str, FloatArray]:
+    """The secant regressors ``names`` of one bearing's probe axis, in one evaluation."""
+    xs, ys, shaft = (
+        ("x_inn", "y_inn", "theta_r") if bearing == "1" else ("x_inn2", "y_inn2", "theta_d")
+    )
+    x, y = 1e-6 * meas[xs], 1e-6 * meas[ys]
+    n = len(x)
+    grid = [g for g in SECANT_GRID if g != 0.0]
+    shift = 1e-6 * np.array(grid)[:, None]
+    xa = (x[None, :] - shift).ravel() if axis == "x" else np.tile(x, len(grid))
+    ya = (y[None, :] - shift).ravel() if axis == "y" else np.tile(y, len(grid))
+    fx0, fy0 = _bearing_forces(x, y, meas[shaft], m)
+    fx1, fy1 = _bearing_forces(xa, ya, np.tile(meas[shaft], len(grid)), m)
+    assert fy0 is not None and fy1 is not None
+    out: dict[str, FloatArray] = {}
+    for k, g in enumerate(grid):
+        sx = (fx0 - fx1[k * n : (k + 1) * n]) / g
+        sy = (fy0 - fy1[k * n : (k + 1) * n]) / g
+        for base, (b, a, index) in _SECANT_OF.items():
+            name = secant_name(base, g)
+            if b == bearing and a == axis and name in names:
+                out[name] = sx if index == 0 else sy
+    return out
 
 
 class RegressorBank:
@@ -351,27 +392,33 @@ class RegressorBank:
             raise SensitivityError(f"unknown residual or regressor in {unknown}")
         self.pairs = list(dict.fromkeys(pairs))
         self.window = window
-        self._banks = {
-            tau: FilterBank(DerivativeFilter(tau, dt))
+        filters = {
+            tau: DerivativeFilter(tau, dt)
             for tau in sorted({GENERATORS[r].tau for r, _ in self.pairs})
         }
-        self._carry: dict[tuple[str, str], FloatArray] = {}
+        # pairs filtered by the same (τ, order) are filtered together, one row each
+        groups: dict[tuple[float, int], list[tuple[str, str]]] = {}
+        for r, phi in self.pairs:
+            groups.setdefault((GENERATORS[r].tau, REGRESSORS[phi].order), []).append((r, phi))
+        self._groups = [
+            _FilterRows(filters[tau], order, rows) for (tau, order), rows in groups.items()
+        ]
+        self._carry: FloatArray | None = None  # pairs × the partial window's samples
+        self._order = [p for g in self._groups for p in g.rows]
 
     def reset(self) -> None:
         """Forget the filter states and any partial window."""
-        for bank in self._banks.values():
-            bank.reset()
-        self._carry.clear()
+        for g in self._groups:
+            g.restart(None)
+        self._carry = None
 
     def restart(self, residuals: Collection[str]) -> None:
         """Restart the filters of ``residuals``' pairs (where their residuals' filters
         restart), keeping the partial window so the windows stay aligned with the
         residuals'."""
         drop = set(residuals)
-        keys = [f"{r}:{phi}" for r, phi in self.pairs if r in drop]
-        if keys:
-            for bank in self._banks.values():
-                bank.reset(keys)
+        for g in self._groups:
+            g.restart(drop)
 
     def push(
         self, meas: Mapping[str, FloatArray], model: WinchModel
@@ -379,15 +426,43 @@ class RegressorBank:
         """The window means completed by this block, per pair (all pairs have as many)."""
         names = sorted({phi for _, phi in self.pairs})
         raw = regressor_signals(meas, model, names)
-        out: dict[tuple[str, str], FloatArray] = {}
-        for r, phi in self.pairs:
-            reg = REGRESSORS[phi]
-            y = self._banks[GENERATORS[r].tau].apply(f"{r}:{phi}", reg.order, raw[phi])
-            if (r, phi) in self._carry:
-                y = np.concatenate([self._carry[(r, phi)], y])
-            n = len(y) // self.window * self.window
-            self._carry[(r, phi)] = y[n:]
-            out[(r, phi)] = y[:n].reshape(-1, self.window).mean(axis=1)
+        y = np.concatenate([g.apply(raw) for g in self._groups])
+        if self._carry is not None:
+            y = np.concatenate([self._carry, y], axis=1)
+        n = y.shape[1] // self.window * self.window
+        self._carry = y[:, n:]
+        means = y[:, :n].reshape(len(y), -1, self.window).mean(axis=2)
+        return {p: means[k] for k, p in enumerate(self._order)}
+
+
+class _FilterRows:
+    """s^order F(s) on several signals at once, each row keeping its own state (a row
+    restarted starts again at rest for its next block's first sample)."""
+
+    def __init__(self, filt: DerivativeFilter, order: int, rows: list[tuple[str, str]]) -> None:
+        self.num = filt.numerators[order]
+        self.den = filt.denominator
+        self.rows = rows
+        self.zi0 = np.asarray(signal.lfilter_zi(self.num, self.den), dtype=np.float64)
+        self.state: FloatArray | None = None
+        self.fresh = np.ones(len(rows), dtype=bool)
+
+    def restart(self, residuals: Collection[str] | None) -> None:
+        for k, (r, _) in enumerate(self.rows):
+            if residuals is None or r in residuals:
+                self.fresh[k] = True
+
+    def apply(self, raw: Mapping[str, FloatArray]) -> FloatArray:
+        u = np.stack([raw[phi] for _, phi in self.rows])
+        if self.state is None:
+            self.state = np.zeros((len(self.rows), len(self.zi0)))
+        if u.shape[1] == 0:
+            return u
+        if self.fresh.any():
+            self.state[self.fresh] = self.zi0[None, :] * u[self.fresh, :1]
+            self.fresh[:] = False
+        y, self.state = signal.lfilter(self.num, self.den, u, axis=1, zi=self.state)
+        out: FloatArray = np.asarray(y, dtype=np.float64)
         return out
 
 
