@@ -32,9 +32,8 @@ from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
-from scipy import signal
 
-from pywinch.diagnosis.filters import DerivativeFilter
+from pywinch.diagnosis.filters import DerivativeFilter, _lfilter
 from pywinch.diagnosis.model import WinchModel
 from pywinch.diagnosis.residuals import GENERATORS, _bearing_forces
 from pywinch.errors import Error
@@ -443,7 +442,7 @@ class _FilterRows:
         self.num = filt.numerators[order]
         self.den = filt.denominator
         self.rows = rows
-        self.zi0 = np.asarray(signal.lfilter_zi(self.num, self.den), dtype=np.float64)
+        self.zi0 = np.asarray(filt.unit_states[order], dtype=np.float64)
         self.state: FloatArray | None = None
         self.fresh = np.ones(len(rows), dtype=bool)
 
@@ -461,7 +460,7 @@ class _FilterRows:
         if self.fresh.any():
             self.state[self.fresh] = self.zi0[None, :] * u[self.fresh, :1]
             self.fresh[:] = False
-        y, self.state = signal.lfilter(self.num, self.den, u, axis=1, zi=self.state)
+        y, self.state = _lfilter(self.num, self.den, u, self.state)
         out: FloatArray = np.asarray(y, dtype=np.float64)
         return out
 
