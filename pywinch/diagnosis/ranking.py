@@ -25,9 +25,10 @@ confidences p_f = e^{−ΔAIC/2} / Σ; none → ``unexplained`` with the two clo
 Sign-constrained faults (a loss, a friction increase) fitted with the wrong sign are
 fitted at θ = 0. Race defects (model ``feature``) have no window-mean model: they stay
 candidates while every residual outside their bearing's pair is consistent with zero, and
-are ranked level with the best (their confidence comes from bearing features, a later
-step). A candidate is excluded only by one of these tests: a residual that is slower or
-less sensitive never excludes anything, because its prediction is quantitative.
+are ranked level with the best, after the modelled candidates of the same AIC (they never
+lead on the window means; their own evidence is the bearing features). A candidate is
+excluded only by one of these tests: a residual that is slower or less sensitive never
+excludes anything, because its prediction is quantitative.
 """
 
 from __future__ import annotations
@@ -43,7 +44,12 @@ import numpy.typing as npt
 from pywinch.contract import AlarmIsolation
 from pywinch.diagnosis.design import Calibration
 from pywinch.diagnosis.model import WinchModel
-from pywinch.diagnosis.sensitivity import FaultSensitivity, RegressorBank, SensitivityTable
+from pywinch.diagnosis.sensitivity import (
+    FaultSensitivity,
+    RegressorBank,
+    SensitivityTable,
+    secant_regressors,
+)
 
 __all__ = [
     "ALPHA",
@@ -69,6 +75,14 @@ RATIO = 1000.0  # likelihood ratio of the relative (AIC) test
 EPS = 0.05  # relative error of a table prediction, fully correlated over the evidence
 EPS_W = 0.02  # relative shape error per batch
 BATCH = 5  # windows per batch
+MIN_NOISE_BATCHES = 8  # batches needed to estimate a residual's noise from the data
+SECANT_ITERATIONS = 3  # fixed-point steps of a probe bias's secant response
+# The sensitivity table certifies that a fault at its full size moves no residual outside
+# its entries by more than this [σ] (tools/make_sensitivity.py, OUTSIDE_LIMIT): f1 at hold
+# moves the bearing residuals by up to 1.4 σ through the changed current loop. Unmodelled,
+# such a response rejects its own true fault once the evidence is long (R_s at 15.6 Ω held
+# for 10 s: RSS 218 on 88 degrees of freedom in the last 2.4 s alone).
+OUTSIDE = 1.5
 # Each bearing's residual pair (the defect candidates' only residuals).
 DEFECT_PAIRS = {"f5": ("r20", "r21"), "f14": ("r38", "r39")}
 
@@ -82,6 +96,38 @@ class Evidence:
     z: FloatArray  # (nb, M)
     regressors: Mapping[tuple[str, str], FloatArray]  # (nb,) each
     batch: int
+    # (M,) the variance of a batch mean per residual: 1/batch (the calibrated noise), or
+    # what the data show where larger (:func:`batch_noise`)
+    noise: FloatArray | None = None
+
+    def white(self, outside: npt.NDArray[np.bool_], allowed: float = 0.0) -> FloatArray:
+        """(nb, M) the batch-mean noise variances for a candidate: the calibrated 1/batch
+        on the residuals it models; on those ``outside``, the data's where larger, by at
+        most ``allowed`` (the variance the candidate may add there)."""
+        nb, m = self.z.shape
+        base = np.full(m, 1.0 / self.batch)
+        if self.noise is not None and allowed > 0.0:
+            base = np.where(outside, np.minimum(self.noise, base + allowed), base)
+        return np.broadcast_to(base, (nb, m)).copy()
+
+
+def batch_noise(z: FloatArray, batch: int) -> FloatArray:
+    """Per residual, the variance of a batch mean: the calibration's 1/batch, or the
+    data's where larger. A fault can raise the noise of a residual outside its table
+    entries without moving its mean (R_s tripled at hold makes the mesh residuals r12/r30
+    batch means 3x noisier), which the mean model (eq. 2) does not describe and would
+    count as misfit against the true fault. Estimated from successive differences by
+    their median (σ̂ = 1.4826 · median|Δz| / √2), so that steps and drifts of the mean do
+    not count; used only on the residuals outside a candidate's entries (on its own
+    residuals the modelled variation would pass for noise), and there by no more than
+    the table's bound on what the candidate does to them (``OUTSIDE`` σ at full size):
+    a candidate of size zero explains no one's noise."""
+    floor = np.full(z.shape[1], 1.0 / batch)
+    if len(z) < MIN_NOISE_BATCHES:
+        return floor
+    sd = 1.4826 * np.median(np.abs(np.diff(z, axis=0)), axis=0) / math.sqrt(2.0)
+    out: FloatArray = np.maximum(floor, sd * sd)
+    return out
 
 
 def evidence(
@@ -111,7 +157,7 @@ def evidence(
         k: np.asarray(v, dtype=np.float64)[idx].reshape(n, batch).mean(axis=1)
         for k, v in regressors.items()
     }
-    return Evidence(names, tb, zb, rb, batch)
+    return Evidence(names, tb, zb, rb, batch, batch_noise(zb, batch))
 
 
 @dataclass(frozen=True)
@@ -144,15 +190,34 @@ class Ranking:
         return self.ranked[0] if self.ranked else None
 
 
-def _columns(fs: FaultSensitivity, ev: Evidence, sigma: Mapping[str, float]) -> list[FloatArray]:
-    """The candidate's response per unit parameter, (nb·M) columns of σ units."""
+def _regressor(ev: Evidence, residual: str, name: str, at: FloatArray | None) -> FloatArray:
+    """A regressor's batch means; one with secants (a bearing stiffness) is the secant at
+    the bias ``at`` of each batch (None: the tangent), interpolated on the grid."""
+    secants = secant_regressors(name)
+    if at is None or not secants:
+        return ev.regressors[(residual, name)]
+    grid = np.array([g for g, _ in secants])
+    rows = np.stack([ev.regressors[(residual, n)] for _, n in secants])
+    g = np.clip(at, grid[0], grid[-1])
+    j = np.clip(np.searchsorted(grid, g), 1, len(grid) - 1)
+    w = (g - grid[j - 1]) / (grid[j] - grid[j - 1])
+    cols = np.arange(rows.shape[1])
+    out: FloatArray = rows[j - 1, cols] * (1.0 - w) + rows[j, cols] * w
+    return out
+
+
+def _columns(
+    fs: FaultSensitivity, ev: Evidence, sigma: Mapping[str, float], at: FloatArray | None = None
+) -> list[FloatArray]:
+    """The candidate's response per unit parameter, (nb·M) columns of σ units (``at``:
+    the parameter per batch, where the response is not linear in it)."""
     nb, m = ev.z.shape
     idx = {r: k for k, r in enumerate(ev.residuals)}
 
     def pred(residual: str, regs: Sequence[str], coef: Sequence[float]) -> FloatArray:
         return (
             sum(
-                (c * ev.regressors[(residual, p)] for c, p in zip(coef, regs, strict=True)),
+                (c * _regressor(ev, residual, p, at) for c, p in zip(coef, regs, strict=True)),
                 np.zeros(nb),
             )
             / sigma[residual]
@@ -230,22 +295,48 @@ def _chi2_quantile(dof: int) -> float:
     return float(stats.chi2.ppf(1.0 - ALPHA, dof))
 
 
+def _largest_size(theta: FloatArray, n: int, t_rel: FloatArray) -> float:
+    """The largest |θ(t)| over the evidence (|(a, b)| for a two-parameter fault)."""
+    now = theta[:n, None] + (theta[n : 2 * n, None] * t_rel[None, :] if len(theta) > n else 0.0)
+    return float(np.max(np.sqrt((now * now).sum(axis=0))))
+
+
 def _fit(
     fault: str, fs: FaultSensitivity, ev: Evidence, sigma: Mapping[str, float], q: FloatArray
 ) -> CandidateFit | None:
     nb, m = ev.z.shape
     y = ev.z.ravel()
-    white = np.full((nb, m), 1.0 / ev.batch)
+    entries = {e.residual for e in fs.entries}
+    outside = np.array([r not in entries for r in ev.residuals])
+    white = ev.white(outside)  # the calibrated noise, until there is a size
     cols = _columns(fs, ev, sigma)
     if not cols:
         return None
-    tt = np.repeat((ev.time - ev.time.mean())[:, None], m, axis=1).ravel()
-    x = np.column_stack(cols + ([c * tt for c in cols] if nb > 1 else []))
-    theta, rss, cov = _gls(y, x, nb, m, white, q, None)
-    for _ in range(2):  # model error scales with the prediction
-        pred = x @ theta
-        dvar = white + (EPS_W * pred.reshape(nb, m)) ** 2
-        theta, rss, cov = _gls(y, x, nb, m, dvar, q, EPS * pred)
+    t_rel = ev.time - ev.time.mean()
+    tt = np.repeat(t_rel[:, None], m, axis=1).ravel()
+    n_par = 2 if fs.model == "phase" else 1
+
+    def solve(cols: list[FloatArray]) -> tuple[FloatArray, FloatArray, float, FloatArray]:
+        x = np.column_stack(cols + ([c * tt for c in cols] if nb > 1 else []))
+        theta, rss, cov = _gls(y, x, nb, m, white, q, None)
+        for _ in range(2):  # model error scales with the prediction
+            pred = x @ theta
+            # the residuals outside the entries: the table's bound on their response
+            # (constant over the evidence, as the fault's size) is a nuisance, and their
+            # noise may be the data's up to that bound
+            size = _largest_size(theta, n_par, t_rel) / fs.full
+            bound = (OUTSIDE * size) ** 2
+            dvar = ev.white(outside, bound) + (EPS_W * pred.reshape(nb, m)) ** 2
+            q_f = q + outside * bound
+            theta, rss, cov = _gls(y, x, nb, m, dvar, q_f, EPS * pred)
+        return x, theta, rss, cov
+
+    x, theta, rss, cov = solve(cols)
+    if fs.model == "linear" and any(secant_regressors(p) for e in fs.entries for p in e.regressors):
+        # a probe bias: the response is the secant at the bias itself (fixed point)
+        for _ in range(SECANT_ITERATIONS):
+            at = theta[0] + (theta[1] * t_rel if len(theta) > 1 else 0.0)
+            x, theta, rss, cov = solve(_columns(fs, ev, sigma, np.asarray(at, dtype=np.float64)))
     k = x.shape[1]
     if fs.sign > 0 and fs.model == "linear" and theta[0] < 0:  # physics: θ ≥ 0
         _, rss, _ = _gls(y, np.zeros((len(y), 0)), nb, m, white, q, None)
@@ -260,7 +351,7 @@ def _defect_fit(fault: str, ev: Evidence, q: FloatArray) -> CandidateFit:
     nb = len(ev.z)
     keep = [k for k, r in enumerate(ev.residuals) if r not in DEFECT_PAIRS[fault]]
     z = ev.z[:, keep]
-    white = np.full(z.shape, 1.0 / ev.batch)
+    white = ev.white(np.ones(len(ev.residuals), dtype=bool))[:, keep]  # calibrated
     _, rss, _ = _gls(z.ravel(), np.zeros((z.size, 0)), nb, len(keep), white, q[keep], None)
     dof = max(z.size, 1)
     ok = rss <= _chi2_quantile(dof)
@@ -293,7 +384,13 @@ def rank(
         return Ranking(UNEXPLAINED, (), {}, fits, tuple(closest))
     best = min((fits[f].aic for f in ranked_pool if math.isfinite(fits[f].aic)), default=0.0)
     aic = {f: (best if not math.isfinite(fits[f].aic) else fits[f].aic) for f in ok}
-    keep = sorted((f for f in ok if aic[f] - best <= 2 * math.log(ratio)), key=lambda f: aic[f])
+    # a race defect, ranked level with the best for want of a window-mean model, never
+    # leads ahead of a candidate whose model explains the evidence as well (its own
+    # evidence is the bearing features, which may leave it alone in the set)
+    keep = sorted(
+        (f for f in ok if aic[f] - best <= 2 * math.log(ratio)),
+        key=lambda f: (aic[f], table.faults[f].model == "feature"),
+    )
     w = {f: math.exp(-0.5 * (aic[f] - best)) for f in keep}
     total = sum(w.values()) or 1.0
     outcome = ISOLATED if len(keep) == 1 else FAULT_GROUP
@@ -304,6 +401,7 @@ def rank(
 # fault's onset (a step the table's steady regressors do not model) have settled.
 SETTLE = 0.2
 KEEP = 30.0  # seconds of window results and regressors kept for the evidence
+MIN_SPAN = 2.0  # the shortest latest part of the evidence the ranking falls back to
 # The live ranking's likelihood ratio. Live, the ranking is asked again at every batch on
 # evidence growing to KEEP s, where the table's model error (correlated over the evidence)
 # accumulates: at 1000, a drum-encoder bias of a third of 20 LSB on a lower/hoist cycle
@@ -401,4 +499,17 @@ class RankingStage:
         ev = self.evidence(since, until)
         if ev is None:
             return None
-        return rank(ev, self.table, self.calibration, candidates, self.ratio), ev
+        ranking = rank(ev, self.table, self.calibration, candidates, self.ratio)
+        # θ(t) is a line over the evidence: a course that changed (a ramp that stopped)
+        # leaves every candidate unexplained on all of it. The evidence since the change
+        # of course is then the latest part: halves of it, down to MIN_SPAN s.
+        span = 0.5 * (until - since)
+        while not ranking.ranked and span >= MIN_SPAN:
+            recent = self.evidence(until - span, until)
+            if recent is None:
+                break
+            again = rank(recent, self.table, self.calibration, candidates, self.ratio)
+            if again.ranked:
+                return again, recent
+            span *= 0.5
+        return ranking, ev

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from pywinch.diagnosis.filters import DerivativeFilter, FilterBank
+from pywinch.diagnosis.filters import DerivativeFilter, _lfilter
 from pywinch.diagnosis.model import WinchModel
 from pywinch.diagnosis.residuals import GENERATORS, _bearing_forces
 from pywinch.errors import Error
@@ -44,6 +44,7 @@ __all__ = [
     "REGRESSORS",
     "SCHEMA",
     "SCHEMA_VERSION",
+    "SECANT_GRID",
     "Entry",
     "FaultSensitivity",
     "Regressor",
@@ -53,6 +54,8 @@ __all__ = [
     "default_sensitivity_path",
     "load_sensitivity",
     "regressor_signals",
+    "secant_name",
+    "secant_regressors",
     "sensitivity_text",
     "validate_table",
 ]
@@ -99,6 +102,32 @@ def _stiffness(
     assert fy0 is not None and fy1 is not None
     scale = 1e-6 / _STIFF_STEP  # per µm (the probes' unit)
     return (fx1 - fx0) * scale, (fy1 - fy0) * scale
+
+
+# A probe bias g moves a bearing's measured position by g: its exact response is the secant
+# F(p_m) − F(p_m − g) of the contact forces, not the tangent ∂F/∂p · g. The tangent fails
+# where a ball is at the edge of contact — at hold with a loaded ball at the bottom, the
+# side balls' x stiffness is near zero at the measured position while a bias of 0.2 µm
+# lifts or presses one of them (measured: tangent 3.6 σ/µm, response 68 σ/µm). The secant
+# stiffness is kept on this grid of biases [µm] (0: the tangent itself) and interpolated at
+# the fitted bias (ranking.py); beyond the grid's ends, its last value.
+SECANT_GRID = (-0.8, -0.4, -0.2, -0.1, -0.05, 0.0, 0.05, 0.1, 0.2, 0.4, 0.8)
+
+
+def _secant(
+    meas: Mapping[str, FloatArray], m: WinchModel, bearing: str, axis: str, g: float
+) -> tuple[FloatArray, FloatArray]:
+    """([F_x(p) − F_x(p − g e)] / g, the same for F_y) of a bearing's healthy contact
+    forces at the measured position p, e the probe's axis, g [µm] [N/µm]."""
+    xs, ys, shaft = (
+        ("x_inn", "y_inn", "theta_r") if bearing == "1" else ("x_inn2", "y_inn2", "theta_d")
+    )
+    x, y = 1e-6 * meas[xs], 1e-6 * meas[ys]
+    fx0, fy0 = _bearing_forces(x, y, meas[shaft], m)
+    dx, dy = (1e-6 * g, 0.0) if axis == "x" else (0.0, 1e-6 * g)
+    fx1, fy1 = _bearing_forces(x - dx, y - dy, meas[shaft], m)
+    assert fy0 is not None and fy1 is not None
+    return (fx0 - fx1) / g, (fy0 - fy1) / g
 
 
 def _ones(meas: Mapping[str, FloatArray], m: WinchModel) -> FloatArray:
@@ -257,11 +286,95 @@ REGRESSORS: dict[str, Regressor] = {
 }
 
 
+# The bearing stiffness regressors that have secants: (bearing, probe axis, force index).
+_SECANT_OF = {
+    "k1_xx": ("1", "x", 0),
+    "k1_yx": ("1", "x", 1),
+    "k2_xy": ("2", "y", 0),
+    "k2_yy": ("2", "y", 1),
+}
+
+
+def secant_name(regressor: str, g: float) -> str:
+    """The registered name of ``regressor``'s secant over a bias ``g`` [µm] (g = 0: the
+    regressor itself)."""
+    return regressor if g == 0.0 else f"{regressor}@{g:+g}"
+
+
+def secant_regressors(regressor: str) -> tuple[tuple[float, str], ...]:
+    """(g, name) of ``regressor``'s secants on :data:`SECANT_GRID` (none: it has none)."""
+    if regressor not in _SECANT_OF:
+        return ()
+    return tuple((g, secant_name(regressor, g)) for g in SECANT_GRID)
+
+
+def _secant_regressor(base: str, g: float) -> Regressor:
+    bearing, axis, k = _SECANT_OF[base]
+    reg = REGRESSORS[base]
+    return Regressor(
+        secant_name(base, g),
+        f"secant of {base} over a {g:+g} µm bias [N/µm]",
+        reg.measurements,
+        0,
+        lambda y, m: _secant(y, m, bearing, axis, g)[k],
+    )
+
+
+REGRESSORS.update(
+    {
+        secant_name(base, g): _secant_regressor(base, g)
+        for base in _SECANT_OF
+        for g in SECANT_GRID
+        if g != 0.0
+    }
+)
+
+
 def regressor_signals(
     meas: Mapping[str, FloatArray], model: WinchModel, names: Sequence[str]
 ) -> dict[str, FloatArray]:
-    """The per-sample (unfiltered) regressors ``names`` from measurements in DBC units."""
-    return {n: np.asarray(REGRESSORS[n].compute(meas, model), dtype=np.float64) for n in names}
+    """The per-sample (unfiltered) regressors ``names`` from measurements in DBC units.
+
+    The secants of a bearing axis are computed together: one contact-force evaluation for
+    every bias of the grid (the same values as one by one)."""
+    out: dict[str, FloatArray] = {}
+    secants: dict[tuple[str, str], list[str]] = {}
+    for n in names:
+        base, _, g = n.partition("@")
+        if g and base in _SECANT_OF:
+            secants.setdefault(_SECANT_OF[base][:2], []).append(n)
+        else:
+            out[n] = np.asarray(REGRESSORS[n].compute(meas, model), dtype=np.float64)
+    for (bearing, axis), wanted in secants.items():
+        out |= _secants_of_axis(meas, model, bearing, axis, wanted)
+    return out
+
+
+def _secants_of_axis(
+    meas: Mapping[str, FloatArray], m: WinchModel, bearing: str, axis: str, names: list[str]
+) -> dict[str, FloatArray]:
+    """The secant regressors ``names`` of one bearing's probe axis, in one evaluation."""
+    xs, ys, shaft = (
+        ("x_inn", "y_inn", "theta_r") if bearing == "1" else ("x_inn2", "y_inn2", "theta_d")
+    )
+    x, y = 1e-6 * meas[xs], 1e-6 * meas[ys]
+    n = len(x)
+    grid = [g for g in SECANT_GRID if g != 0.0]
+    shift = 1e-6 * np.array(grid)[:, None]
+    xa = (x[None, :] - shift).ravel() if axis == "x" else np.tile(x, len(grid))
+    ya = (y[None, :] - shift).ravel() if axis == "y" else np.tile(y, len(grid))
+    fx0, fy0 = _bearing_forces(x, y, meas[shaft], m)
+    fx1, fy1 = _bearing_forces(xa, ya, np.tile(meas[shaft], len(grid)), m)
+    assert fy0 is not None and fy1 is not None
+    out: dict[str, FloatArray] = {}
+    for k, g in enumerate(grid):
+        sx = (fx0 - fx1[k * n : (k + 1) * n]) / g
+        sy = (fy0 - fy1[k * n : (k + 1) * n]) / g
+        for base, (b, a, index) in _SECANT_OF.items():
+            name = secant_name(base, g)
+            if b == bearing and a == axis and name in names:
+                out[name] = sx if index == 0 else sy
+    return out
 
 
 class RegressorBank:
@@ -278,27 +391,33 @@ class RegressorBank:
             raise SensitivityError(f"unknown residual or regressor in {unknown}")
         self.pairs = list(dict.fromkeys(pairs))
         self.window = window
-        self._banks = {
-            tau: FilterBank(DerivativeFilter(tau, dt))
+        filters = {
+            tau: DerivativeFilter(tau, dt)
             for tau in sorted({GENERATORS[r].tau for r, _ in self.pairs})
         }
-        self._carry: dict[tuple[str, str], FloatArray] = {}
+        # pairs filtered by the same (τ, order) are filtered together, one row each
+        groups: dict[tuple[float, int], list[tuple[str, str]]] = {}
+        for r, phi in self.pairs:
+            groups.setdefault((GENERATORS[r].tau, REGRESSORS[phi].order), []).append((r, phi))
+        self._groups = [
+            _FilterRows(filters[tau], order, rows) for (tau, order), rows in groups.items()
+        ]
+        self._carry: FloatArray | None = None  # pairs × the partial window's samples
+        self._order = [p for g in self._groups for p in g.rows]
 
     def reset(self) -> None:
         """Forget the filter states and any partial window."""
-        for bank in self._banks.values():
-            bank.reset()
-        self._carry.clear()
+        for g in self._groups:
+            g.restart(None)
+        self._carry = None
 
     def restart(self, residuals: Collection[str]) -> None:
         """Restart the filters of ``residuals``' pairs (where their residuals' filters
         restart), keeping the partial window so the windows stay aligned with the
         residuals'."""
         drop = set(residuals)
-        keys = [f"{r}:{phi}" for r, phi in self.pairs if r in drop]
-        if keys:
-            for bank in self._banks.values():
-                bank.reset(keys)
+        for g in self._groups:
+            g.restart(drop)
 
     def push(
         self, meas: Mapping[str, FloatArray], model: WinchModel
@@ -306,15 +425,43 @@ class RegressorBank:
         """The window means completed by this block, per pair (all pairs have as many)."""
         names = sorted({phi for _, phi in self.pairs})
         raw = regressor_signals(meas, model, names)
-        out: dict[tuple[str, str], FloatArray] = {}
-        for r, phi in self.pairs:
-            reg = REGRESSORS[phi]
-            y = self._banks[GENERATORS[r].tau].apply(f"{r}:{phi}", reg.order, raw[phi])
-            if (r, phi) in self._carry:
-                y = np.concatenate([self._carry[(r, phi)], y])
-            n = len(y) // self.window * self.window
-            self._carry[(r, phi)] = y[n:]
-            out[(r, phi)] = y[:n].reshape(-1, self.window).mean(axis=1)
+        y = np.concatenate([g.apply(raw) for g in self._groups])
+        if self._carry is not None:
+            y = np.concatenate([self._carry, y], axis=1)
+        n = y.shape[1] // self.window * self.window
+        self._carry = y[:, n:]
+        means = y[:, :n].reshape(len(y), -1, self.window).mean(axis=2)
+        return {p: means[k] for k, p in enumerate(self._order)}
+
+
+class _FilterRows:
+    """s^order F(s) on several signals at once, each row keeping its own state (a row
+    restarted starts again at rest for its next block's first sample)."""
+
+    def __init__(self, filt: DerivativeFilter, order: int, rows: list[tuple[str, str]]) -> None:
+        self.num = filt.numerators[order]
+        self.den = filt.denominator
+        self.rows = rows
+        self.zi0 = np.asarray(filt.unit_states[order], dtype=np.float64)
+        self.state: FloatArray | None = None
+        self.fresh = np.ones(len(rows), dtype=bool)
+
+    def restart(self, residuals: Collection[str] | None) -> None:
+        for k, (r, _) in enumerate(self.rows):
+            if residuals is None or r in residuals:
+                self.fresh[k] = True
+
+    def apply(self, raw: Mapping[str, FloatArray]) -> FloatArray:
+        u = np.stack([raw[phi] for _, phi in self.rows])
+        if self.state is None:
+            self.state = np.zeros((len(self.rows), len(self.zi0)))
+        if u.shape[1] == 0:
+            return u
+        if self.fresh.any():
+            self.state[self.fresh] = self.zi0[None, :] * u[self.fresh, :1]
+            self.fresh[:] = False
+        y, self.state = _lfilter(self.num, self.den, u, self.state)
+        out: FloatArray = np.asarray(y, dtype=np.float64)
         return out
 
 
@@ -357,11 +504,14 @@ class SensitivityTable:
     source: str = ""
 
     def pairs(self) -> list[tuple[str, str]]:
-        """Every (residual, regressor) the table needs, in table order."""
+        """Every (residual, regressor) the table needs, in table order (with the secants
+        of the bearing stiffness regressors, :data:`SECANT_GRID`)."""
         out: list[tuple[str, str]] = []
         for fs in self.faults.values():
             for e in fs.entries:
-                out += [(e.residual, phi) for phi in e.regressors]
+                for phi in e.regressors:
+                    out.append((e.residual, phi))
+                    out += [(e.residual, name) for _, name in secant_regressors(phi)]
         return list(dict.fromkeys(out))
 
 
