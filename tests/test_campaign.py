@@ -18,11 +18,18 @@ from hypothesis import strategies as st
 from pywinch.campaign.driver import run_campaign
 from pywinch.campaign.metrics import compute_metrics, mtbfa_bound, rate_bound
 from pywinch.campaign.report import FIGURES
-from pywinch.campaign.spec import SpecError, expand, load_spec, parse_spec
+from pywinch.campaign.run import true_size
+from pywinch.campaign.spec import Case, SpecError, expand, load_spec, parse_spec
 from pywinch.cli.main import main
+from pywinch.diagnosis.model import nominal_model
 from tests.conftest import REPO
 
 # Three short cases: f1 at full and f3 at full on a hold, and one healthy run, 8 s each.
+SIZE_TARGET = """
+[targets]
+size_full = { tolerance = 0.2, faults = ["f1", "f3"] }
+"""
+
 SMALL = """
 [campaign]
 name = "small"
@@ -91,6 +98,14 @@ def _without_timing(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
         (("hours = 0.00222222222", "hours = 1000.0"), "healthy.hours"),
         (("case_length = 8.0", "case_length = 0.5"), "healthy.case_length"),
         (('name = "small"', ""), "campaign.name"),
+        (
+            ("case_length = 8.0", "case_length = 8.0\n[targets]\nwrong_singel = 0"),
+            "targets.wrong_singel",
+        ),
+        (
+            ("case_length = 8.0", 'case_length = 8.0\n[targets]\nsize_full = { faults = ["f0"] }'),
+            "targets.size_full.faults",
+        ),
     ],
 )
 def test_a_wrong_spec_is_one_line_naming_the_key_exit_2(
@@ -205,7 +220,7 @@ def _rec(fault: str | None, answer: list[str] | None, delay: float | None = 0.1,
         "detected": detected,
         "delay": delay if detected else None,
         "final": (
-            {"outcome": iso, "candidates": answer, "leading": None, "estimates": None}
+            {"outcome": iso, "candidates": answer, "leading": None, "estimate": None}
             if detected
             else None
         ),
@@ -247,6 +262,41 @@ def test_metrics_on_hand_checkable_records(tmp_path: Path) -> None:
     assert m["per_profile"]["rows"]["f4"]["hold"] == {"cases": 3, "detected": 2}
 
 
+def test_size_errors_and_their_target_on_hand_checkable_records(tmp_path: Path) -> None:
+    spec = load_spec(_write(tmp_path, SMALL + SIZE_TARGET))
+    records = [_rec("f1", ["f1"]), _rec("f1", ["f1"]), _rec("f3", ["f3"]), _rec("f3", ["f3"])]
+    for r, err in zip(records, (0.05, -0.1, 0.15, -0.3), strict=True):
+        r["size"] = {"truth": 1.0, "estimate": 1.0 + err, "two_sigma": 0.12, "error": err}
+    m = compute_metrics(records, spec)
+    size = m["detection"]["full"]["size"]
+    assert size["f1"]["estimated"] == 2 and size["f1"]["within"] == 2
+    assert size["f1"]["median_abs_error"] == pytest.approx(0.075)
+    assert size["f1"]["covered_2sigma"] == 2
+    assert size["f3"]["within"] == 1 and size["f3"]["max_abs_error"] == pytest.approx(0.3)
+    (target,) = [t for t in m["targets"] if t["target"].startswith("size")]
+    assert target["value"] == "1/2" and target["pass"] is False
+
+
+@pytest.mark.parametrize(
+    ("fault", "mode", "value", "truth"),
+    [
+        ("f1", "set", 15.6, 10.4),  # ΔR_s from the model's 5.2 Ω
+        ("f3", "offset", -0.05, -0.05),  # a bias is signed
+        ("f2", "scale", 10.0, 9.0 * 1e-3),  # Δb = 9 × the nominal b_friction
+        ("f11", "scale", 0.9, 0.1),  # A_w −10 %: a loss of 0.1
+        ("f6", "set", 100.0, 100.0),  # no nominal: the force itself
+    ],
+)
+def test_the_true_size_is_in_the_estimates_unit(
+    fault: str, mode: str, value: float, truth: float
+) -> None:
+    model = nominal_model({})
+    case = Case("c", 0, 10.0, "hold", {"kind": "hold"}, 20.0, 12.0, fault, mode, value)
+    if fault == "f2":
+        truth = 9.0 * model.b_friction
+    assert true_size(case, model) == pytest.approx(truth)
+
+
 def test_zero_false_alarms_in_24_h_bound_mtbfa_at_8_h() -> None:
     assert mtbfa_bound(0, 24.0, 0.05) == pytest.approx(24.0 / -math.log(0.05))
     assert mtbfa_bound(0, 24.0, 0.05) == pytest.approx(8.01, abs=0.01)
@@ -274,6 +324,10 @@ def test_a_small_campaign_detects_and_isolates_on_the_real_plant(
     assert len(by_id) == 3 and all(r["status"] == "ok" for r in records)
     f1 = by_id["f1-a1-step-hold-m20-z12-t4-s0"]
     assert f1["detected"] and 0 < f1["delay"] < 2.0 and "f1" in f1["final"]["candidates"]
+    # The final estimate is recorded, and scored against the injected ΔR_s = 10.4 Ω.
+    assert f1["final"]["leading"] == "f1" and f1["final"]["estimate"]["unit"] == "Ω"
+    assert f1["size"]["truth"] == pytest.approx(10.4)
+    assert abs(f1["size"]["error"]) < 0.2
     assert f1["frames"] > 0 and f1["frames_lost"] == 0 and f1["fast_path"]
     healthy = by_id["healthy-0000-hold-m20-z12"]
     assert healthy["false_alarms"] == [] and not healthy["detected"]

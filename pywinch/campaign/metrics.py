@@ -21,6 +21,13 @@ confusion matrix); docs/diagnosis.md states each one. Inputs are the case record
   (one candidate, another fault: the worst outcome); mean and largest set size; the answer
   for the confusion matrix is the leading candidate when the isolation names one, else
   the single candidate, else ``group`` / ``unexplained``; ``missed`` when not detected.
+- *size*: over detected fault cases whose final leading candidate is the true fault and
+  carries an estimate, the relative error (θ̂ − θ) / |θ| of the final estimate against the
+  injected size (both in the fault's own unit; a ramp's final value is its full size); per
+  fault and group: cases estimated, median and largest |error|, the share within ±20 %
+  (:data:`SIZE_TOLERANCE`), and how often the truth lies inside θ̂ ± 2σ. The target is met
+  for a fault when every estimated full-magnitude step case of it is within the tolerance
+  and at least one is estimated.
 """
 
 from __future__ import annotations
@@ -37,6 +44,8 @@ from pywinch.campaign.spec import CampaignSpec
 __all__ = ["answer", "compute_metrics", "group_of", "mtbfa_bound", "rate_bound"]
 
 GROUPS = ("full", "third", "tenth", "ramp", "other")
+#: The size target's relative tolerance (issue 12: ±20 % at full magnitude).
+SIZE_TOLERANCE = 0.2
 _FRACTION_GROUP = {1.0: "full", 0.3333: "third", 0.1: "tenth"}
 
 
@@ -134,6 +143,30 @@ def _isolation(cases: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     }
 
 
+def _sizes(cases: Sequence[Mapping[str, Any]], tolerance: float) -> dict[str, Any]:
+    """Per fault: the final size estimates' relative errors (see the module docstring),
+    ``within`` counting those inside ±``tolerance``."""
+    out: dict[str, Any] = {}
+    for f in _fault_order(r["fault"] for r in cases):
+        fc = [r for r in cases if r["fault"] == f and r.get("detected")]
+        sizes = [r["size"] for r in fc if r.get("size")]
+        err = np.array([abs(float(s["error"])) for s in sizes])
+        covered = [
+            abs(float(s["estimate"]) - float(s["truth"])) <= float(s["two_sigma"])
+            for s in sizes
+            if s.get("two_sigma") is not None
+        ]
+        out[f] = {
+            "detected": len(fc),
+            "estimated": len(sizes),
+            "median_abs_error": float(np.median(err)) if err.size else None,
+            "max_abs_error": float(err.max()) if err.size else None,
+            "within": int(np.count_nonzero(err <= tolerance)),
+            "covered_2sigma": sum(covered),
+        }
+    return out
+
+
 def _margins(healthy: Sequence[Mapping[str, Any]], hours: float) -> dict[str, Any]:
     """Per residual: the healthy CUSUM maxima (/ threshold) and upcrossing rates per hour."""
     out: dict[str, Any] = {}
@@ -173,6 +206,8 @@ def compute_metrics(records: Sequence[Mapping[str, Any]], spec: CampaignSpec) ->
     fa_total = fa_healthy + fa_pre
     total_h = healthy_h + pre_onset_h
     faults = _fault_order(r["fault"] for r in faulty)
+    size_target = dict(spec.targets.get("size_full") or {})
+    tolerance = float(size_target.get("tolerance", SIZE_TOLERANCE))
 
     by_group: dict[str, list[Mapping[str, Any]]] = defaultdict(list)
     for r in faulty:
@@ -202,6 +237,7 @@ def compute_metrics(records: Sequence[Mapping[str, Any]], spec: CampaignSpec) ->
                 for f in per_fault
             },
             "isolation": _isolation(cases),
+            "size": _sizes(cases, tolerance),
         }
 
     profiles = sorted({str(r.get("profile")) for r in faulty})
@@ -232,7 +268,7 @@ def compute_metrics(records: Sequence[Mapping[str, Any]], spec: CampaignSpec) ->
                     in_set[r["fault"]][c] += 1
 
     detected_all = [r for r in faulty if r["detected"]]
-    estimates = sum(1 for r in detected_all if (r.get("final") or {}).get("estimates"))
+    estimates = sum(1 for r in detected_all if (r.get("final") or {}).get("estimate"))
     classified = sum(1 for r in faulty if r["detected"] and not r.get("false_alarms"))
     classified += sum(1 for r in healthy if not r.get("false_alarms"))
     sim_h = sum(float(r["duration"]) for r in ok) / 3600.0
@@ -321,6 +357,18 @@ def check_targets(
         v = full["delay"]["median"] if full else None
         add("median detection delay at full [s]", f"<= {targets['median_delay_full_s']}", v,
             None if v is None else v <= float(targets["median_delay_full_s"]))  # fmt: skip
+    if "size_full" in targets:
+        goal = dict(targets["size_full"])
+        tol = float(goal.get("tolerance", SIZE_TOLERANCE))
+        wanted = [str(f) for f in goal.get("faults", [])]
+        full = detection.get("full")
+        per = (full or {}).get("size") or {}
+        ok = [
+            f for f in wanted
+            if f in per and per[f]["estimated"] > 0 and per[f]["within"] == per[f]["estimated"]
+        ]  # fmt: skip
+        add(f"size estimate within ±{tol:.0%} at full magnitude", f"{len(wanted)}/{len(wanted)}",
+            f"{len(ok)}/{len(wanted)}", len(ok) == len(wanted) if full else None)  # fmt: skip
     if "false_alarms" in targets:
         add("false alarms", f"<= {targets['false_alarms']}", false_alarms,
             false_alarms <= int(targets["false_alarms"]))  # fmt: skip

@@ -159,6 +159,10 @@ def _fmt(v: Any, digits: int = 3) -> str:
     return str(v)
 
 
+def _pct(v: Any) -> str:
+    return "-" if v is None else f"{100.0 * float(v):.1f} %"
+
+
 def _markdown(
     spec: CampaignSpec,
     metrics: Mapping[str, Any],
@@ -255,14 +259,20 @@ def _markdown(
         lines.append("")
         full = m["detection"].get("full")
         if full:
-            lines += ["Per fault at full magnitude (steps):", "",
-                      "| fault | detected | delay median [s] | delay max [s] |",
-                      "|---|---|---|---|"]  # fmt: skip
+            lines += ["Per fault at full magnitude (steps); the size columns count the detected "
+                      "cases whose final leading candidate is the true fault with an estimate, "
+                      "|error| relative to the injected size:", "",
+                      "| fault | detected | delay median [s] | delay max [s] | estimated | "
+                      "median abs error | max abs error | within tolerance | truth in ±2σ |",
+                      "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
             for f, v in full["per_fault"].items():
                 dl = full["delay_per_fault"][f]
+                sz = full.get("size", {}).get(f) or {}
                 lines.append(
                     f"| {f} | {v['detected']}/{v['cases']} | {_fmt(dl['median'])} | "
-                    f"{_fmt(dl['max'])} |"
+                    f"{_fmt(dl['max'])} | {sz.get('estimated', 0)}/{sz.get('detected', 0)} | "
+                    f"{_pct(sz.get('median_abs_error'))} | {_pct(sz.get('max_abs_error'))} | "
+                    f"{sz.get('within', 0)} | {sz.get('covered_2sigma', 0)} |"
                 )
             lines.append("")
     lines += [

@@ -8,10 +8,11 @@ starts with the model at the case's payload, as a service configured for that wi
 
 :func:`run_case` returns a :class:`CaseResult` as a plain dict (small, picklable, JSON):
 detected?, detection delay, the first and final isolation outcome and candidate set, the
-leading candidate, its confidence and the size estimates when the session reports them
-(None when the isolation in use has no such fields), the false alarms with their times,
-frame counts, and per residual its healthy margin (largest CUSUM / threshold before the
-onset, upcrossings of 1/4, 1/2, 3/4 of the threshold) and its firing time.
+leading candidate, its confidence and its size estimate (and, when the leading candidate
+is the true fault, that estimate against the injected size: ``size``), the false alarms
+with their times, frame counts, and per residual its healthy margin (largest CUSUM /
+threshold before the onset, upcrossings of 1/4, 1/2, 3/4 of the threshold) and its firing
+time.
 """
 
 from __future__ import annotations
@@ -29,26 +30,30 @@ from pywinch.dbc import default_dbc
 from pywinch.diagnosis.alarms import AlarmEvent
 from pywinch.diagnosis.design import Calibration, DiagnosisDesign, load_calibration, load_design
 from pywinch.diagnosis.detection import WindowResult
+from pywinch.diagnosis.estimation import NOMINAL
 from pywinch.diagnosis.isolation import Isolation
-from pywinch.diagnosis.model import nominal_model
+from pywinch.diagnosis.model import WinchModel, nominal_model
 from pywinch.diagnosis.replay import ReplayResult, replay, replay_arrays
+from pywinch.diagnosis.sensitivity import SensitivityTable, load_sensitivity
 from pywinch.diagnosis.session import DiagnosisSession, Frame
 from pywinch.hil import build_node, node_frame_arrays
 from pywinch.logs.arrays import FrameArrays
 
-__all__ = ["LEVELS", "isolation_record", "run_case"]
+__all__ = ["LEVELS", "isolation_record", "run_case", "size_record", "true_size"]
 
 #: Fractions of a residual's threshold whose upcrossings are counted (the healthy margin).
 LEVELS = (0.25, 0.5, 0.75)
-#: Fields a richer isolation may carry (ranked candidates, confidence, size estimates);
-#: recorded when present, None when not.
-_OPTIONAL = ("leading", "confidence", "confidences", "estimates", "significance")
 _ALARM_KINDS = ("raised", "updated")
 
 
 @cache
 def _design() -> tuple[DiagnosisDesign, Calibration]:
     return load_design(), load_calibration()
+
+
+@cache
+def _sensitivity() -> SensitivityTable:
+    return load_sensitivity()
 
 
 def _jsonable(value: Any) -> Any:
@@ -68,15 +73,52 @@ def _jsonable(value: Any) -> Any:
 
 
 def isolation_record(iso: Isolation) -> dict[str, Any]:
-    """What the session reports in an isolation: outcome, candidate set, and the leading
-    candidate, confidence and estimates when its isolation has them (else None)."""
-    record: dict[str, Any] = {
+    """What the session reports in an isolation: outcome, candidate set, and the ranking's
+    leading candidate, its confidence and its size estimate (the JSON alarm record's
+    fields, :meth:`Isolation.ranking_record`; None where the isolation has none)."""
+    return {
         "outcome": iso.outcome_name,
         "candidates": list(iso.candidates),
+        **_jsonable(iso.ranking_record()),
     }
-    for name in _OPTIONAL:
-        record[name] = _jsonable(getattr(iso, name, None))
-    return record
+
+
+def true_size(case: Case, model: WinchModel) -> float | None:
+    """The injected fault's size in its sensitivity-table unit (θ: what the estimate
+    estimates), signed; None for a healthy case. ``set``: value − the model's nominal
+    (0 where the parameter has none), ``offset``: value, ``scale``: (value − 1) × nominal
+    for a parameter with a nominal (b_friction), else the loss 1 − value (C_k, A_w)."""
+    if case.fault is None:
+        return None
+    param = NOMINAL.get(case.fault)
+    nominal = float(getattr(model, param)) if param is not None else None
+    if case.mode == "set":
+        return case.value - (nominal or 0.0)
+    if case.mode == "offset":
+        return case.value
+    if nominal is not None:
+        return (case.value - 1.0) * nominal
+    return 1.0 - case.value
+
+
+def size_record(case: Case, iso: Isolation) -> dict[str, Any] | None:
+    """The final size estimate against the truth, both in θ's unit: ``truth``,
+    ``estimate``, ``two_sigma`` and the relative ``error`` (estimate − truth) / |truth|.
+    None when the leading candidate is not the true fault or has no estimate."""
+    est = iso.estimate
+    if case.fault is None or iso.leading != case.fault or est is None or not est.estimated:
+        return None
+    truth = true_size(case, nominal_model({"m_pl": case.payload_kg}))
+    scale = _sensitivity().faults[case.fault].report_scale
+    value, two_sigma = est.value / scale, est.two_sigma / scale
+    if truth is None or truth == 0 or not np.isfinite(value):
+        return None
+    return {
+        "truth": truth,
+        "estimate": value,
+        "two_sigma": two_sigma if np.isfinite(two_sigma) else None,
+        "error": (value - truth) / abs(truth),
+    }
 
 
 def _node_arrays(case: Case) -> tuple[FrameArrays, list[Frame] | None, float]:
@@ -188,6 +230,7 @@ def run_case(case: Case) -> dict[str, Any]:
         "delay": round(first.time - case.onset, 6) if first is not None else None,
         "first": isolation_record(first.isolation) if first is not None else None,
         "final": isolation_record(final) if first is not None else None,
+        "size": size_record(case, final) if first is not None else None,
         "false_alarms": [_alarm(e) for e in false_alarms],
         "alarms": [_alarm(e) for e in alarms],
         "detections": detections,

@@ -45,6 +45,16 @@ SHAPES = ("step", "ramp")
 MIN_CASE_S = 1.0
 #: The most cases a spec may expand to (a typo such as hours = 2400 is refused, not run).
 MAX_CASES = 100_000
+#: The keys of ``[targets]`` the report checks (metrics.check_targets).
+TARGET_KEYS = {
+    "detection",
+    "true_in_set",
+    "wrong_single",
+    "unique_full",
+    "median_delay_full_s",
+    "false_alarms",
+    "size_full",
+}
 _TOP = {"campaign", "profiles", "conditions", "faults", "matrix", "healthy", "targets"}
 
 
@@ -472,6 +482,17 @@ def parse_spec(data: Mapping[str, Any], source: str = "spec") -> CampaignSpec:
     if not faults and healthy is None:
         raise rd.fail("faults", "the spec has neither [[faults]] nor [healthy]: nothing to run")
     targets = rd.table(data, "targets", required=False)
+    rd.known(targets, "targets", TARGET_KEYS)
+    size_full = rd.table(targets, "targets.size_full", required=False)
+    rd.known(size_full, "targets.size_full", {"tolerance", "faults"})
+    if size_full:
+        rd.number(size_full, "targets.size_full.tolerance", 0.2, positive=True)
+        names = size_full.get("faults", [])
+        bad = [f for f in names if f not in FAULTS] if isinstance(names, list) else [names]
+        if bad:
+            raise rd.fail(
+                "targets.size_full.faults", f"unknown faults {bad!r} (f1..f{len(FAULTS)})"
+            )
     seed = camp.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise rd.fail("campaign.seed", f"must be an integer, not {_kind(seed)}")
