@@ -18,10 +18,11 @@ from hypothesis import strategies as st
 from pywinch.campaign.driver import run_campaign
 from pywinch.campaign.metrics import compute_metrics, mtbfa_bound, rate_bound
 from pywinch.campaign.report import FIGURES
-from pywinch.campaign.run import true_size
+from pywinch.campaign.run import STANDSTILL_RAD, shaft_travel, true_size
 from pywinch.campaign.spec import Case, SpecError, expand, load_spec, parse_spec
 from pywinch.cli.main import main
 from pywinch.diagnosis.model import nominal_model
+from pywinch.hil import build_node, node_frame_arrays
 from tests.conftest import REPO
 
 # Three short cases: f1 at full and f3 at full on a hold, and one healthy run, 8 s each.
@@ -275,6 +276,25 @@ def test_size_errors_and_their_target_on_hand_checkable_records(tmp_path: Path) 
     assert size["f3"]["within"] == 1 and size["f3"]["max_abs_error"] == pytest.approx(0.3)
     (target,) = [t for t in m["targets"] if t["target"].startswith("size")]
     assert target["value"] == "1/2" and target["pass"] is False
+
+
+def test_a_fault_not_visible_in_its_condition_is_counted_apart(tmp_path: Path) -> None:
+    spec = load_spec(_write(tmp_path, SMALL))
+    hidden = _rec("f2", None)
+    hidden["not_visible"] = ["standstill"]
+    records = [_rec("f1", ["f1"]), hidden, _rec("f2", ["f2"])]
+    m = compute_metrics(records, spec)
+    assert m["detection"]["full"]["cases"] == 2 and m["detection"]["full"]["faults_missed"] == []
+    assert m["not_visible"]["cases"] == 1 and m["not_visible"]["detected"] == 0
+    assert m["not_visible"]["per_fault"]["f2"]["conditions"] == ["standstill"]
+
+
+@pytest.mark.parametrize(("kind", "turning"), [("hold", False), ("lower_hoist", True)])
+def test_standstill_is_told_from_the_rotor_encoder(kind: str, turning: bool) -> None:
+    case = Case("c", 1, 4.0, kind, {"kind": kind}, 20.0, 12.0)
+    node = build_node(case.scenario())
+    fa = node_frame_arrays(node, round(case.duration / node.tick_s), True)
+    assert (shaft_travel(fa, 2.0) > STANDSTILL_RAD) is turning
 
 
 @pytest.mark.parametrize(

@@ -5,6 +5,11 @@ The definitions are ours, named after those of the DXC framework (Kurtoglu et al
 confusion matrix); docs/diagnosis.md states each one. Inputs are the case records of
 :mod:`pywinch.campaign.run` (failed cases are counted, never scored).
 
+- *visibility*: a fault case whose fault no residual of the design sees in the condition
+  that held for its whole time after the onset (the design's ``not_visible``: viscous
+  friction and race defects at standstill, the shaft turning less than a revolution) is
+  counted apart and scored for neither detection nor isolation; false alarms before its
+  onset still count.
 - *detection*: a fault case is detected when an alarm is raised or updated at or after
   the onset; the detection rate of a group (full / third / tenth steps, ramps) is detected
   / cases, and a fault "is detected" in a group when every case of it there is.
@@ -197,12 +202,17 @@ def compute_metrics(records: Sequence[Mapping[str, Any]], spec: CampaignSpec) ->
     failed = [
         {"id": r["id"], "error": r.get("error", "")} for r in records if r.get("status") != "ok"
     ]
-    faulty = [r for r in ok if not r.get("healthy")]
+    all_faulty = [r for r in ok if not r.get("healthy")]
+    # A fault case whose fault no residual can see in the condition that held after its
+    # onset (standstill for viscous friction and race defects) is not scored for detection
+    # or isolation: it is counted apart, with the alarms it raised anyway.
+    hidden = [r for r in all_faulty if r.get("not_visible")]
+    faulty = [r for r in all_faulty if not r.get("not_visible")]
     healthy = [r for r in ok if r.get("healthy")]
     healthy_h = sum(float(r["duration"]) for r in healthy) / 3600.0
-    pre_onset_h = sum(float(r["onset"]) for r in faulty) / 3600.0
+    pre_onset_h = sum(float(r["onset"]) for r in all_faulty) / 3600.0
     fa_healthy = sum(len(r.get("false_alarms") or []) for r in healthy)
-    fa_pre = sum(len(r.get("false_alarms") or []) for r in faulty)
+    fa_pre = sum(len(r.get("false_alarms") or []) for r in all_faulty)
     fa_total = fa_healthy + fa_pre
     total_h = healthy_h + pre_onset_h
     faults = _fault_order(r["fault"] for r in faulty)
@@ -286,6 +296,20 @@ def compute_metrics(records: Sequence[Mapping[str, Any]], spec: CampaignSpec) ->
         "confusion": {"columns": columns, "rows": confusion},
         "in_set": {"columns": faults, "rows": in_set},
         "estimates_reported": estimates,
+        "not_visible": {
+            "cases": len(hidden),
+            "detected": sum(1 for r in hidden if r.get("detected")),
+            "per_fault": {
+                f: {
+                    "cases": sum(1 for r in hidden if r["fault"] == f),
+                    "detected": sum(1 for r in hidden if r["fault"] == f and r.get("detected")),
+                    "conditions": sorted(
+                        {c for r in hidden if r["fault"] == f for c in r["not_visible"]}
+                    ),
+                }
+                for f in _fault_order(r["fault"] for r in hidden)
+            },
+        },
         "false_alarms": {
             "healthy_hours": healthy_h,
             "pre_onset_hours": pre_onset_h,

@@ -257,6 +257,18 @@ def _markdown(
                 cells.append(f"{v['detected']}/{v['cases']}" if v["cases"] else "-")
             lines.append(f"| {f} | " + " | ".join(cells) + " |")
         lines.append("")
+        nv = m.get("not_visible") or {}
+        if nv.get("cases"):
+            lines += [
+                f"Not scored: {nv['cases']} fault cases in a condition where the design sees "
+                f"their fault with no residual ({nv['detected']} of them alarmed anyway): "
+                + ", ".join(
+                    f"{f} {v['detected']}/{v['cases']} ({', '.join(v['conditions'])})"
+                    for f, v in nv["per_fault"].items()
+                )
+                + ".",
+                "",
+            ]
         full = m["detection"].get("full")
         if full:
             lines += ["Per fault at full magnitude (steps); the size columns count the detected "

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from pywinch.campaign.spec import Case
+from pywinch.contract import FRAME_IDS, Message, Signal
 from pywinch.dbc import default_dbc
 from pywinch.diagnosis.alarms import AlarmEvent
 from pywinch.diagnosis.design import Calibration, DiagnosisDesign, load_calibration, load_design
@@ -38,6 +39,7 @@ from pywinch.diagnosis.sensitivity import SensitivityTable, load_sensitivity
 from pywinch.diagnosis.session import DiagnosisSession, Frame
 from pywinch.hil import build_node, node_frame_arrays
 from pywinch.logs.arrays import FrameArrays
+from pywinch.structure.conditions import not_visible
 
 __all__ = ["LEVELS", "isolation_record", "run_case", "size_record", "true_size"]
 
@@ -128,6 +130,36 @@ def _node_arrays(case: Case) -> tuple[FrameArrays, list[Frame] | None, float]:
     ticks = round(case.duration / node.tick_s)
     fa = node_frame_arrays(node, ticks, True)
     return fa, None, time.perf_counter() - started
+
+
+#: Less shaft rotation than this after the onset [rad of θ_r] is standstill: no ball has
+#: rolled over a race defect and no viscous torque acted (conditions.CONDITIONS).
+STANDSTILL_RAD = 2.0 * np.pi
+
+
+def shaft_travel(fa: FrameArrays, since: float) -> float:
+    """The range of the rotor encoder's θ_r [rad] in the frames at or after ``since``."""
+    msg = default_dbc().get_message_by_frame_id(FRAME_IDS[Message.DRIVE_ROTOR_ENCODER])
+    sig = msg.get_signal_by_name(Signal.theta_r)
+    sel = (fa.frame_id == msg.frame_id) & (fa.time >= since)
+    if not np.any(sel):
+        return 0.0
+    raw = (fa.payload[sel] & np.uint64(0xFFFFFFFF)).astype(np.int64)
+    raw = np.where(raw >= 1 << 31, raw - (1 << 32), raw)  # theta_r: signed 32 bits at bit 0
+    theta = raw * float(sig.scale) + float(sig.offset)
+    return float(theta.max() - theta.min())
+
+
+def _not_visible(case: Case, fa: FrameArrays) -> list[str]:
+    """The design's conditions in which no residual sees ``case``'s fault that held for the
+    whole time after its onset (only standstill is told from the frames)."""
+    if case.fault is None:
+        return []
+    design, _ = _design()
+    dark = not_visible(design.faults, design.signatures, design.blind).get(case.fault, [])
+    if "standstill" in dark and shaft_travel(fa, case.onset) < STANDSTILL_RAD:
+        return ["standstill"]
+    return []
 
 
 def _as_frames(fa: FrameArrays) -> list[Frame]:
@@ -230,6 +262,7 @@ def run_case(case: Case) -> dict[str, Any]:
         "delay": round(first.time - case.onset, 6) if first is not None else None,
         "first": isolation_record(first.isolation) if first is not None else None,
         "final": isolation_record(final) if first is not None else None,
+        "not_visible": _not_visible(case, fa),
         "size": size_record(case, final) if first is not None else None,
         "false_alarms": [_alarm(e) for e in false_alarms],
         "alarms": [_alarm(e) for e in alarms],
