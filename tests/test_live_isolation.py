@@ -81,6 +81,30 @@ LONG_RUNS = [
 ]
 
 
+# Encoder biases while the winch holds a load, with 20 s of evidence: a gear-stiffness
+# loss (f8) predicts the same offsets of r12 and r30 to within 10 %, and its mesh-force
+# regressor follows the gear residuals' slow healthy swing, so before the separation test
+# and the measured batch variance (docs/diagnosis.md §5.3, eq. 3-4) the campaign's cases
+# ended "isolated f8" (f10 at full and a tenth, f4 ramped to full).
+HELD_BIASES = [
+    ("f10", FaultEvent("f10", "offset", 20 * LSB_THETA_D, 10.0), HOLD, 35.0, 861),
+    ("f10", FaultEvent("f10", "offset", 2 * LSB_THETA_D, 10.0), HOLD, 35.0, 862),
+    ("f4", FaultEvent("f4", "offset", 20 * LSB_THETA_R, 6.0, "ramp", 10.0), HOLD, 15.0, 863),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("true", "fault", "profile", "m_pl", "seed"), HELD_BIASES)
+def test_encoder_biases_at_hold_are_never_named_the_gear(
+    true: str, fault: FaultEvent, profile: dict[str, object], m_pl: float, seed: int
+) -> None:
+    alarms = _alarms(_scenario(fault, profile, m_pl, seed, fault.onset + 20.0))
+    assert alarms
+    for a in alarms:
+        assert a.isolation.outcome_name != "isolated" or a.isolation.candidates == (true,), a
+        assert true in a.isolation.candidates, a
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(("true", "fault", "profile", "m_pl", "seed"), LONG_RUNS)
 def test_a_minute_of_cycles_never_ends_in_a_wrong_single_answer(

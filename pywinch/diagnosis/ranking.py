@@ -8,20 +8,42 @@ candidate f with parameter θ (its own unit) the table predicts, per batch b and
 
     y_b,r = X_f,b,r θ + e_b,r,    θ(t) = θ0 + θ1 (t − t̄)   (steps and drifts)        (2)
 
-with noise covariance, per residual, diag_b(1/B + (ε_w ŷ)²) + Q_r 1 1ᵀ (the quantisation
+with noise covariance, per residual, diag_b(v_r + (ε_w ŷ)²) + Q_r 1 1ᵀ (the quantisation
 deadband q as a constant nuisance, Q_r = q²/3σ², fully correlated over time) plus
 ε² ŷ ŷᵀ (the table's own error, fully correlated). Model error scales with the
-prediction: without it, responses of hundreds of σ reject their own true fault.
+prediction: without it, responses of hundreds of σ reject their own true fault. The
+white part v_r is the variance of a batch mean of z, 1/B for independent windows, and
+measured per residual on the healthy windows before the first detection (PRE s, at least
+MIN_BATCHES batches, never below 1/B):                                                  (4)
+at hold the gear residuals' batch means vary 4× more than 1/B (the payload swinging on
+the wire), and a candidate whose regressor follows that swing (the gear's mesh force)
+otherwise wins on it.
 
 Tests, each at a stated level:
 
 1. *absolute*: reject f if its GLS residual sum RSS_f exceeds the χ²_{n−k}(1 − α) quantile,
    α = 10⁻³ (the fault cannot explain the data);
 2. *relative*: reject f if AIC_f − min AIC > 2 ln ``ratio`` (the data are ``ratio`` times
-   less likely under f than under the best candidate), AIC = RSS + 2k.
+   less likely under f than under the best candidate), AIC = RSS + 2k, **and** the two
+   fits' responses are told apart beyond the table's accuracy,
 
-Outcome: one survivor → ``isolated``; several → ``fault_group``, ranked by AIC with
-confidences p_f = e^{−ΔAIC/2} / Σ; none → ``unexplained`` with the two closest named.
+       S = dᵀ C_s⁻¹ d > 2 ln ``ratio``,  d = ŷ_f − ŷ_best,                       (3)
+       C_s = diag(1/B + (ε_s max |ŷ|)²) + Q_r 1 1ᵀ per residual,  ε_s = 0.1
+
+   A wrong candidate whose best fit predicts the same residual vectors as the true one
+   to within 10 %, up to constants within the residuals' deadbands (a drum-encoder bias
+   and a gear-stiffness loss while the winch holds a steady load: both a constant offset
+   of r12 and r30, the encoder bias 0.3σ more on r33), differs from it only by how it
+   follows small changes of the operating point, which the healthy model error does too:
+   without (3), 16 s of such evidence named the gear (ΔAIC 38) for an encoder bias.
+
+3. *amplitude*: reject f if, on a residual of its entries, its fit's mean response over
+   the evidence misses the data's mean by more than the table's accuracy (eq. 5,
+   :func:`_mean_agrees`): the shape may not be bought with the mean.
+
+Outcome: one survivor → ``isolated``; several → ``fault_group``, ranked by
+Δ_f = min(ΔAIC_f, S_f) with confidences p_f = e^{−Δ_f/2} / Σ; none → ``unexplained``
+with the two closest named.
 Sign-constrained faults (a loss, a friction increase) fitted with the wrong sign are
 fitted at θ = 0. Race defects (model ``feature``) have no window-mean model: they stay
 candidates while every residual outside their bearing's pair is consistent with zero, and
@@ -35,7 +57,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Collection, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -54,8 +76,10 @@ __all__ = [
     "Evidence",
     "Ranking",
     "RankingStage",
+    "batch_variance",
     "evidence",
     "rank",
+    "separation",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -69,7 +93,17 @@ ALPHA = 1e-3  # level of the absolute χ² test
 RATIO = 1000.0  # likelihood ratio of the relative (AIC) test
 EPS = 0.05  # relative error of a table prediction, fully correlated over the evidence
 EPS_W = 0.02  # relative shape error per batch
+# Relative accuracy below which two candidates' predicted responses are not told apart
+# (the relative test's second condition, eq. 3): the table's held-out errors are ≤ 2.6 %
+# per entry, and the healthy model error that follows the operating point (torque,
+# speed) is of the same order; 10 % keeps a margin over both.
+SEPARATION_EPS = 0.1
+# The least relative accuracy the amplitude test (eq. 5) grants a table entry's mean
+# response (twice the entry's held-out tolerance where that is larger).
+MEAN_TOLERANCE = 0.3
 BATCH = 5  # windows per batch
+MIN_BATCHES = 8  # healthy batches needed to measure a residual's batch variance
+PRE = 20.0  # seconds of windows before the first detection that measure it
 # Each bearing's residual pair (the defect candidates' only residuals).
 DEFECT_PAIRS = {"f5": ("r20", "r21"), "f14": ("r38", "r39")}
 
@@ -83,6 +117,16 @@ class Evidence:
     z: FloatArray  # (nb, M)
     regressors: Mapping[tuple[str, str], FloatArray]  # (nb,) each
     batch: int
+    # (M,) variance of a batch mean of z per residual: 1/batch for independent windows,
+    # more where the healthy residual varies slowly (measured before the change, eq. 4)
+    white: FloatArray | None = None
+
+    def white_var(self) -> FloatArray:
+        """The (nb, M) white variance of the batch means."""
+        nb, m = self.z.shape
+        if self.white is None:
+            return np.full((nb, m), 1.0 / self.batch)
+        return np.broadcast_to(self.white[None, :], (nb, m)).copy()
 
 
 def evidence(
@@ -91,10 +135,12 @@ def evidence(
     regressors: Mapping[tuple[str, str], Series],
     calibration: Calibration,
     batch: int = BATCH,
+    white: Mapping[str, float] | None = None,
 ) -> Evidence | None:
     """Evidence from per-window results: window end times, raw window means per residual
     (NaN where the residual did not decide) and per-window regressor means. Windows where
-    any residual is missing are dropped; None if not one whole batch remains."""
+    any residual is missing are dropped; None if not one whole batch remains. ``white``:
+    per residual the variance of a batch mean of z (default 1/batch)."""
     names = tuple(raw)
     t = np.asarray(time, dtype=np.float64)
     cal = calibration.residuals
@@ -112,7 +158,32 @@ def evidence(
         k: np.asarray(v, dtype=np.float64)[idx].reshape(n, batch).mean(axis=1)
         for k, v in regressors.items()
     }
-    return Evidence(names, tb, zb, rb, batch)
+    wv = None
+    if white is not None:
+        wv = np.array([max(float(white.get(r, 0.0)), 1.0 / batch) for r in names])
+    return Evidence(names, tb, zb, rb, batch, wv)
+
+
+def batch_variance(
+    raw: Mapping[str, Series], calibration: Calibration, batch: int = BATCH
+) -> dict[str, float]:
+    """Per residual, the variance of the batch means of z over healthy windows (consecutive
+    batches of ``batch`` windows; NaN windows skipped), where at least MIN_BATCHES whole
+    batches exist. Independent windows give 1/batch; a residual whose healthy error varies
+    slowly at this operating point (the gear residuals while the payload swings on the
+    wire) gives more, and a candidate whose regressor happens to follow that variation
+    must not be preferred for it."""
+    out: dict[str, float] = {}
+    cal = calibration.residuals
+    for r, v in raw.items():
+        z = (np.asarray(v, dtype=np.float64) - cal[r].mean) / cal[r].sigma
+        z = z[np.isfinite(z)]
+        n = len(z) // batch
+        if n < MIN_BATCHES:
+            continue
+        zb = z[len(z) - n * batch :].reshape(n, batch).mean(axis=1)
+        out[r] = float(np.var(zb, ddof=1))
+    return out
 
 
 @dataclass(frozen=True)
@@ -127,6 +198,8 @@ class CandidateFit:
     cov: FloatArray
     consistent: bool  # passed the absolute test
     aic: float
+    # the fitted response ŷ = X θ (nb·M, σ units; None for a race defect's fit)
+    prediction: FloatArray | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -228,7 +301,7 @@ def _fit(
 ) -> CandidateFit | None:
     nb, m = ev.z.shape
     y = ev.z.ravel()
-    white = np.full((nb, m), 1.0 / ev.batch)
+    white = ev.white_var()
     cols = _columns(fs, ev, sigma)
     if not cols:
         return None
@@ -244,8 +317,51 @@ def _fit(
         _, rss, _ = _gls(y, np.zeros((len(y), 0)), nb, m, white, q, None)
         theta, cov, k = np.zeros(x.shape[1]), np.zeros((x.shape[1], x.shape[1])), 0
     dof = max(len(y) - k, 1)
-    ok = rss <= float(stats.chi2.ppf(1.0 - ALPHA, dof))
-    return CandidateFit(fault, rss, dof, k, theta, cov, ok, rss + 2 * k)
+    pred = x @ theta
+    ok = rss <= float(stats.chi2.ppf(1.0 - ALPHA, dof)) and _mean_agrees(fs, ev, pred, white, q)
+    return CandidateFit(fault, rss, dof, k, theta, cov, ok, rss + 2 * k, pred)
+
+
+def _mean_agrees(
+    fs: FaultSensitivity, ev: Evidence, pred: FloatArray, white: FloatArray, q: FloatArray
+) -> bool:
+    """The amplitude test (eq. 5): on each residual of the fault's entries, the fit's mean
+    response over the evidence matches the data's mean within the table's accuracy,
+    |mean ŷ_r − mean z_r| ≤ max(2 tol_r, MEAN_TOLERANCE) |mean ŷ_r| + q_r
+    + z_{1−α/2} √(mean v_r / nb). The GLS may trade the mean for the shape (its model
+    error along the prediction is a soft nuisance): a gear-stiffness loss fitted to an
+    encoder bias ramped at hold followed the shape and missed the mean offset by 42 %."""
+    nb, m = ev.z.shape
+    p = pred.reshape(nb, m)
+    idx = {r: j for j, r in enumerate(ev.residuals)}
+    z_crit = float(stats.norm.ppf(1.0 - ALPHA / 2.0))
+    for e in fs.entries:
+        j = idx.get(e.residual)
+        if j is None:
+            continue
+        mp, md = float(p[:, j].mean()), float(ev.z[:, j].mean())
+        allow = max(2.0 * e.tolerance, MEAN_TOLERANCE) * abs(mp) + math.sqrt(3.0 * q[j])
+        allow += z_crit * math.sqrt(float(white[:, j].mean()) / nb)
+        if abs(mp - md) > allow:
+            return False
+    return True
+
+
+def separation(a: CandidateFit, b: CandidateFit, ev: Evidence, q: FloatArray) -> float:
+    """How far apart two candidates' fitted responses are, measured against the table's
+    accuracy and the residuals' own offsets: S = dᵀ C_s⁻¹ d with d = ŷ_a − ŷ_b and
+    C_s = diag(1/B + (ε_s max(|ŷ_a|, |ŷ_b|))²) + Q_r 1 1ᵀ per residual (σ units, eq. 3).
+    Two faults whose best fits predict the same residual vectors to within the table's
+    relative accuracy, or differ only by a constant within a residual's deadband (the
+    offsets a healthy residual shows at an operating point), are not told apart by the
+    table, however many batches agree."""
+    if a.prediction is None or b.prediction is None:
+        return math.inf
+    nb, m = ev.z.shape
+    d = a.prediction - b.prediction
+    scale = np.maximum(np.abs(a.prediction), np.abs(b.prediction)).reshape(nb, m)
+    dvar = ev.white_var() + (SEPARATION_EPS * scale) ** 2
+    return float(d @ _apply_c0(d[:, None], nb, m, dvar, q).ravel())
 
 
 def _defect_fit(fault: str, ev: Evidence, q: FloatArray) -> CandidateFit:
@@ -253,7 +369,7 @@ def _defect_fit(fault: str, ev: Evidence, q: FloatArray) -> CandidateFit:
     nb = len(ev.z)
     keep = [k for k, r in enumerate(ev.residuals) if r not in DEFECT_PAIRS[fault]]
     z = ev.z[:, keep]
-    white = np.full(z.shape, 1.0 / ev.batch)
+    white = ev.white_var()[:, keep]
     _, rss, _ = _gls(z.ravel(), np.zeros((z.size, 0)), nb, len(keep), white, q[keep], None)
     dof = max(z.size, 1)
     ok = rss <= float(stats.chi2.ppf(1.0 - ALPHA, dof))
@@ -281,13 +397,29 @@ def rank(
             fits[f] = fit
     ok = [f for f, v in fits.items() if v.consistent]
     ranked_pool = [f for f in ok if fits[f].k > 0 or table.faults[f].model != "feature"]
-    if not ok:
+    if not ranked_pool:
+        # No quantitative candidate explains the data: a race defect (no window-mean
+        # model) left alone survives by default, not by evidence, and is no isolation
+        # (an unbalance ramped to its full size at hold came out "isolated f5"); the
+        # structure and the bearing features decide.
         closest = sorted(fits, key=lambda f: fits[f].rss / fits[f].dof)[:2]
         return Ranking(UNEXPLAINED, (), {}, fits, tuple(closest))
     best = min((fits[f].aic for f in ranked_pool if math.isfinite(fits[f].aic)), default=0.0)
     aic = {f: (best if not math.isfinite(fits[f].aic) else fits[f].aic) for f in ok}
-    keep = sorted((f for f in ok if aic[f] - best <= 2 * math.log(ratio)), key=lambda f: aic[f])
-    w = {f: math.exp(-0.5 * (aic[f] - best)) for f in keep}
+    limit = 2 * math.log(ratio)
+    lead = min(ranked_pool, key=lambda f: aic[f]) if ranked_pool else None
+    # The evidence against f relative to the best: its ΔAIC, but never more than the
+    # table can tell the two apart (eq. 3): the test and the confidences use the same.
+    delta = {
+        f: (
+            min(aic[f] - best, separation(fits[lead], fits[f], ev, q))
+            if lead is not None and f != lead and aic[f] > best
+            else max(aic[f] - best, 0.0)
+        )
+        for f in ok
+    }
+    keep = sorted((f for f in ok if delta[f] <= limit), key=lambda f: (delta[f], aic[f]))
+    w = {f: math.exp(-0.5 * delta[f]) for f in keep}
     total = sum(w.values()) or 1.0
     outcome = ISOLATED if len(keep) == 1 else FAULT_GROUP
     return Ranking(outcome, tuple(keep), {f: w[f] / total for f in keep}, fits)
@@ -372,7 +504,16 @@ class RankingStage:
         return boundaries
 
     def evidence(self, since: float, until: float) -> Evidence | None:
-        """Evidence from the kept windows with since < time <= until (None: too few)."""
+        """Evidence from the kept windows with since < time <= until (None: too few); the
+        batch variance of each residual is measured on the windows of the PRE s before
+        ``since`` − SETTLE (before the first detection), where enough of them are kept."""
+        before = since - SETTLE
+        pre = [w for w in self._kept if before - PRE < w[0] <= before]
+        white = batch_variance(
+            {r: np.array([w[1].get(r, math.nan) for w in pre]) for r in self.residuals},
+            self.calibration,
+            self.batch,
+        )
         rows = [w for w in self._kept if since < w[0] <= until]
         if len(rows) < self.batch:
             return None
@@ -384,7 +525,7 @@ class RankingStage:
         nan = math.nan
         raw = {r: np.array([w[1].get(r, nan) for w in rows]) for r in names}
         regs = {p: np.array([w[2].get(p, nan) for w in rows]) for p in self.pairs}
-        return evidence([w[0] for w in rows], raw, regs, self.calibration, self.batch)
+        return evidence([w[0] for w in rows], raw, regs, self.calibration, self.batch, white)
 
     def rank(
         self, candidates: Sequence[str], since: float, until: float
