@@ -5,6 +5,11 @@ The definitions are ours, named after those of the DXC framework (Kurtoglu et al
 confusion matrix); docs/diagnosis.md states each one. Inputs are the case records of
 :mod:`pywinch.campaign.run` (failed cases are counted, never scored).
 
+- *visibility*: a fault case whose fault no residual of the design sees in the condition
+  that held for its whole time after the onset (the design's ``not_visible``: viscous
+  friction and race defects at standstill, the shaft turning less than a revolution) is
+  counted apart and scored for neither detection nor isolation; false alarms before its
+  onset still count.
 - *detection*: a fault case is detected when an alarm is raised or updated at or after
   the onset; the detection rate of a group (full / third / tenth steps, ramps) is detected
   / cases, and a fault "is detected" in a group when every case of it there is.
@@ -21,6 +26,13 @@ confusion matrix); docs/diagnosis.md states each one. Inputs are the case record
   (one candidate, another fault: the worst outcome); mean and largest set size; the answer
   for the confusion matrix is the leading candidate when the isolation names one, else
   the single candidate, else ``group`` / ``unexplained``; ``missed`` when not detected.
+- *size*: over detected fault cases whose final leading candidate is the true fault and
+  carries an estimate, the relative error (θ̂ − θ) / |θ| of the final estimate against the
+  injected size (both in the fault's own unit; a ramp's final value is its full size); per
+  fault and group: cases estimated, median and largest |error|, the share within ±20 %
+  (:data:`SIZE_TOLERANCE`), and how often the truth lies inside θ̂ ± 2σ. The target is met
+  for a fault when every estimated full-magnitude step case of it is within the tolerance
+  and at least one is estimated.
 """
 
 from __future__ import annotations
@@ -37,6 +49,8 @@ from pywinch.campaign.spec import CampaignSpec
 __all__ = ["answer", "compute_metrics", "group_of", "mtbfa_bound", "rate_bound"]
 
 GROUPS = ("full", "third", "tenth", "ramp", "other")
+#: The size target's relative tolerance (issue 12: ±20 % at full magnitude).
+SIZE_TOLERANCE = 0.2
 _FRACTION_GROUP = {1.0: "full", 0.3333: "third", 0.1: "tenth"}
 
 
@@ -134,6 +148,30 @@ def _isolation(cases: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     }
 
 
+def _sizes(cases: Sequence[Mapping[str, Any]], tolerance: float) -> dict[str, Any]:
+    """Per fault: the final size estimates' relative errors (see the module docstring),
+    ``within`` counting those inside ±``tolerance``."""
+    out: dict[str, Any] = {}
+    for f in _fault_order(r["fault"] for r in cases):
+        fc = [r for r in cases if r["fault"] == f and r.get("detected")]
+        sizes = [r["size"] for r in fc if r.get("size")]
+        err = np.array([abs(float(s["error"])) for s in sizes])
+        covered = [
+            abs(float(s["estimate"]) - float(s["truth"])) <= float(s["two_sigma"])
+            for s in sizes
+            if s.get("two_sigma") is not None
+        ]
+        out[f] = {
+            "detected": len(fc),
+            "estimated": len(sizes),
+            "median_abs_error": float(np.median(err)) if err.size else None,
+            "max_abs_error": float(err.max()) if err.size else None,
+            "within": int(np.count_nonzero(err <= tolerance)),
+            "covered_2sigma": sum(covered),
+        }
+    return out
+
+
 def _margins(healthy: Sequence[Mapping[str, Any]], hours: float) -> dict[str, Any]:
     """Per residual: the healthy CUSUM maxima (/ threshold) and upcrossing rates per hour."""
     out: dict[str, Any] = {}
@@ -164,15 +202,22 @@ def compute_metrics(records: Sequence[Mapping[str, Any]], spec: CampaignSpec) ->
     failed = [
         {"id": r["id"], "error": r.get("error", "")} for r in records if r.get("status") != "ok"
     ]
-    faulty = [r for r in ok if not r.get("healthy")]
+    all_faulty = [r for r in ok if not r.get("healthy")]
+    # A fault case whose fault no residual can see in the condition that held after its
+    # onset (standstill for viscous friction and race defects) is not scored for detection
+    # or isolation: it is counted apart, with the alarms it raised anyway.
+    hidden = [r for r in all_faulty if r.get("not_visible")]
+    faulty = [r for r in all_faulty if not r.get("not_visible")]
     healthy = [r for r in ok if r.get("healthy")]
     healthy_h = sum(float(r["duration"]) for r in healthy) / 3600.0
-    pre_onset_h = sum(float(r["onset"]) for r in faulty) / 3600.0
+    pre_onset_h = sum(float(r["onset"]) for r in all_faulty) / 3600.0
     fa_healthy = sum(len(r.get("false_alarms") or []) for r in healthy)
-    fa_pre = sum(len(r.get("false_alarms") or []) for r in faulty)
+    fa_pre = sum(len(r.get("false_alarms") or []) for r in all_faulty)
     fa_total = fa_healthy + fa_pre
     total_h = healthy_h + pre_onset_h
     faults = _fault_order(r["fault"] for r in faulty)
+    size_target = dict(spec.targets.get("size_full") or {})
+    tolerance = float(size_target.get("tolerance", SIZE_TOLERANCE))
 
     by_group: dict[str, list[Mapping[str, Any]]] = defaultdict(list)
     for r in faulty:
@@ -202,6 +247,7 @@ def compute_metrics(records: Sequence[Mapping[str, Any]], spec: CampaignSpec) ->
                 for f in per_fault
             },
             "isolation": _isolation(cases),
+            "size": _sizes(cases, tolerance),
         }
 
     profiles = sorted({str(r.get("profile")) for r in faulty})
@@ -232,11 +278,7 @@ def compute_metrics(records: Sequence[Mapping[str, Any]], spec: CampaignSpec) ->
                     in_set[r["fault"]][c] += 1
 
     detected_all = [r for r in faulty if r["detected"]]
-    estimates = sum(
-        1
-        for r in detected_all
-        if (r.get("final") or {}).get("estimate") or (r.get("final") or {}).get("estimates")
-    )
+    estimates = sum(1 for r in detected_all if (r.get("final") or {}).get("estimate"))
     classified = sum(1 for r in faulty if r["detected"] and not r.get("false_alarms"))
     classified += sum(1 for r in healthy if not r.get("false_alarms"))
     sim_h = sum(float(r["duration"]) for r in ok) / 3600.0
@@ -254,6 +296,20 @@ def compute_metrics(records: Sequence[Mapping[str, Any]], spec: CampaignSpec) ->
         "confusion": {"columns": columns, "rows": confusion},
         "in_set": {"columns": faults, "rows": in_set},
         "estimates_reported": estimates,
+        "not_visible": {
+            "cases": len(hidden),
+            "detected": sum(1 for r in hidden if r.get("detected")),
+            "per_fault": {
+                f: {
+                    "cases": sum(1 for r in hidden if r["fault"] == f),
+                    "detected": sum(1 for r in hidden if r["fault"] == f and r.get("detected")),
+                    "conditions": sorted(
+                        {c for r in hidden if r["fault"] == f for c in r["not_visible"]}
+                    ),
+                }
+                for f in _fault_order(r["fault"] for r in hidden)
+            },
+        },
         "false_alarms": {
             "healthy_hours": healthy_h,
             "pre_onset_hours": pre_onset_h,
@@ -325,6 +381,18 @@ def check_targets(
         v = full["delay"]["median"] if full else None
         add("median detection delay at full [s]", f"<= {targets['median_delay_full_s']}", v,
             None if v is None else v <= float(targets["median_delay_full_s"]))  # fmt: skip
+    if "size_full" in targets:
+        goal = dict(targets["size_full"])
+        tol = float(goal.get("tolerance", SIZE_TOLERANCE))
+        wanted = [str(f) for f in goal.get("faults", [])]
+        full = detection.get("full")
+        per = (full or {}).get("size") or {}
+        ok = [
+            f for f in wanted
+            if f in per and per[f]["estimated"] > 0 and per[f]["within"] == per[f]["estimated"]
+        ]  # fmt: skip
+        add(f"size estimate within ±{tol:.0%} at full magnitude", f"{len(wanted)}/{len(wanted)}",
+            f"{len(ok)}/{len(wanted)}", len(ok) == len(wanted) if full else None)  # fmt: skip
     if "false_alarms" in targets:
         add("false alarms", f"<= {targets['false_alarms']}", false_alarms,
             false_alarms <= int(targets["false_alarms"]))  # fmt: skip
