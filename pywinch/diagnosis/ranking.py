@@ -355,7 +355,7 @@ def _gls(
     try:
         cov: FloatArray = np.linalg.inv(a + reg)
     except np.linalg.LinAlgError:  # regressors that vanish together (seen once, reordered
-        cov = np.linalg.pinv(a)  # frames): the least-norm fit, not a crashed service
+        cov = np.asarray(np.linalg.pinv(a), dtype=np.float64)  # frames): least-norm fit
     theta: FloatArray = cov @ (x.T @ ciy).ravel()
     e = y - x @ theta
     rss = float(e @ (ciy.ravel() - cix @ theta))
