@@ -216,6 +216,8 @@ class Diagnoser:
         )
         self.record = record
         self.windows: list[WindowResult] = []  # every window, if ``record``
+        # called with every run's windows (a summary kept without keeping them: replay)
+        self.window_sink: Callable[[list[WindowResult]], None] | None = None
         self.last_window: WindowResult | None = None
         self.capture = capture
         self.captured: list[dict[str, FloatArray]] = []  # decoded measurement blocks
@@ -389,6 +391,8 @@ class Diagnoser:
         if windows:
             if self.record:
                 self.windows.extend(windows)
+            if self.window_sink is not None:
+                self.window_sink(windows)
             self.last_window = windows[-1]
         return windows
 

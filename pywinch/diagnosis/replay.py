@@ -9,41 +9,49 @@ reordered frame, no payload-mass change, nothing but the winch's own messages; s
 (and every vendor bus mapped onto the contract) goes frame by frame through the session,
 exactly as the live service would. Both give the same alarms (tested).
 
-A clean candump -L file is read straight into arrays (:mod:`pywinch.logs.arrays`); any
-other log (ASC, BLF, compressed, candump's other formats, malformed lines) is read by the
-full parser of :mod:`pywinch.logs.reader`, whole when it is not huge, so that the fast
-path may still take its frames.
+A log file is streamed (:func:`replay_log`): read a piece at a time (a candump -L file
+straight into arrays, :func:`pywinch.logs.arrays.candump_chunks`, the lines numpy cannot
+take by the full parser; ASC, BLF and compressed logs by python-can's readers and
+:mod:`pywinch.logs.reader`) and run through the fast path piece by piece
+(:class:`~pywinch.diagnosis.bulk.CleanStream` carries the assembly's state across pieces,
+the session the filters', CUSUMs' and isolation's), so memory stays constant in the log's
+length. The first piece that shows the log is not clean sends the whole log frame by frame
+from its start, on a new session. The whole-log forms (:func:`replay`, :func:`replay_arrays`)
+stay for frames already in memory (``pywinch campaign``'s simulated runs, tests).
 """
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import can
 import numpy as np
+from cantools.database.can import Message
 
 from pywinch.contract import Message as Msg
 from pywinch.contract import Signal as Sig
 from pywinch.diagnosis.alarms import AlarmEvent
 from pywinch.diagnosis.assembly import AssemblerStats, Block
-from pywinch.diagnosis.bulk import assemble_clean
+from pywinch.diagnosis.bulk import CleanStream, assemble_clean
 from pywinch.diagnosis.config import SessionFiles, build_session
 from pywinch.diagnosis.decoder import decode_numbers
 from pywinch.diagnosis.isolation import Isolation
+from pywinch.diagnosis.logframes import LogProblems, candump_frames, frames_from_log, lines_of
 from pywinch.diagnosis.pipeline import WindowResult
 from pywinch.diagnosis.session import DiagnosisSession, Frame
 from pywinch.errors import UsageError
-from pywinch.logs.arrays import FrameArrays, candump_arrays, frame_arrays, frame_bytes
+from pywinch.logs.arrays import READ_CHUNK, FrameArrays, candump_chunks, frame_arrays, frame_bytes
 from pywinch.logs.reader import check_log_path, detect_format
 
 __all__ = [
     "LogProblems",
     "ReplayProgress",
     "ReplayResult",
+    "WindowMaxima",
     "frames_from_log",
     "replay",
     "replay_arrays",
@@ -56,102 +64,29 @@ ReplayProgress = Callable[[float, str], None]
 
 # Timestamps above this are the wall clock (candump on a live bus), below plant time.
 _WALL_CLOCK = 1e8
-# Logs up to this size are read whole (the fast path may still take their frames); larger
-# ones are diagnosed as they are read.
-_READ_WHOLE_BYTES = 200_000_000
 _CANDUMP_LINE_BYTES = 33.0  # a candump -L line, to estimate a log's frames from its size
 
 
-@dataclass
-class LogProblems:
-    """What in a log was not a usable frame."""
+class WindowMaxima:
+    """Every residual's largest |standardised window mean| and CUSUM over the windows run
+    (a :class:`~pywinch.diagnosis.pipeline.Diagnoser`'s ``window_sink``): the replay's
+    residual summary in constant memory, without keeping the windows. The same values as
+    ``max()`` over the kept windows (the first of equal ones, as ``max`` keeps)."""
 
-    malformed: int = 0
-    error_frames: int = 0
-    remote: int = 0
-    extended_or_fd: int = 0
-    backwards: int = 0  # frames whose timestamp is before the previous frame's
-    backwards_lines: list[int] = field(default_factory=list)  # their lines, the first 20
-    last_time: float | None = None
+    def __init__(self) -> None:
+        self.z: dict[str, float] = {}
+        self.cusum: dict[str, float] = {}
 
-    def time_seen(self, line: int, timestamp: float) -> None:
-        """Count ``timestamp`` (of the frame at ``line``) if it goes back in time."""
-        if self.last_time is not None and timestamp < self.last_time:
-            self.backwards += 1
-            if len(self.backwards_lines) < 20:
-                self.backwards_lines.append(line)
-        self.last_time = timestamp
-
-    def backwards_note(self) -> str | None:
-        """One line on the timestamps that jump backwards (None: none do)."""
-        if not self.backwards:
-            return None
-        shown = ", ".join(str(n) for n in self.backwards_lines)
-        more = " …" if self.backwards > len(self.backwards_lines) else ""
-        return (
-            f"time goes backwards ({self.backwards} frames earlier than the one before) "
-            f"at lines: {shown}{more}"
-        )
-
-
-def _backwards_in(fa: FrameArrays) -> LogProblems:
-    """The backward time jumps of a clean candump file read into arrays (frame k is on
-    line k + 1: the array reader takes only files of frame lines, no blank line)."""
-    probs = LogProblems()
-    jumps = np.flatnonzero(np.diff(fa.time) < 0)
-    probs.backwards = len(jumps)
-    probs.backwards_lines = (jumps[:20] + 2).tolist()
-    return probs
-
-
-def frames_from_log(path: str | Path, problems: LogProblems | None = None) -> Iterator[Frame]:
-    """(timestamp, id, data) of every classical data frame of a candump/ASC/BLF log."""
-    from pywinch.logs.reader import CANDUMP_FRAME_BYTES_RE, read_candump_lines, read_log
-
-    probs = problems if problems is not None else LogProblems()
-    p = Path(path)
-    if str(path) != "-" and p.suffix.lower() != ".gz" and detect_format(p) == "candump":
-        with p.open("rb") as fh:
-            for number, line in enumerate(fh, 1):
-                m = CANDUMP_FRAME_BYTES_RE.match(line)
-                if m is not None:
-                    stamp = float(m[1])
-                    probs.time_seen(number, stamp)
-                    yield (stamp, int(m[3], 16), bytes.fromhex(m[4].decode()))
-                    continue
-                text = line.decode("utf-8", "replace")
-                for entry in read_candump_lines([text], number):
-                    frame = _usable(entry.message, entry.timestamp, number, probs)
-                    if frame is not None:
-                        if entry.timestamp is not None:
-                            probs.time_seen(number, frame[0])
-                        yield frame
-        return
-    for k, entry in enumerate(read_log(path)):
-        frame = _usable(entry.message, entry.timestamp, k, probs)
-        if frame is not None:
-            if entry.timestamp is not None:
-                probs.time_seen(entry.line, frame[0])
-            yield frame
-
-
-def _usable(
-    msg: can.Message | None, timestamp: float | None, k: int, probs: LogProblems
-) -> Frame | None:
-    if msg is None:
-        probs.malformed += 1
-        return None
-    if msg.is_error_frame:
-        probs.error_frames += 1
-        return None
-    if msg.is_remote_frame:
-        probs.remote += 1
-        return None
-    if msg.is_extended_id or msg.is_fd:
-        probs.extended_or_fd += 1
-        return None
-    ts = timestamp if timestamp is not None else k * 1e-4
-    return (float(ts), int(msg.arbitration_id), bytes(msg.data))
+    def __call__(self, windows: list[WindowResult]) -> None:
+        z, cusum = self.z, self.cusum
+        for w in windows:
+            for r, v in w.features.items():
+                a = abs(v)
+                if r not in z or a > z[r]:
+                    z[r] = a
+            for r, v in w.cusum.items():
+                if r not in cusum or v > cusum[r]:
+                    cusum[r] = v
 
 
 @dataclass
@@ -177,6 +112,7 @@ class ReplayResult:
     time_offset: float = 0.0
     time_scale: float = 1.0
     fast: bool = False
+    maxima: WindowMaxima | None = None  # the windows' summary, when they are not kept
 
     def plant_time(self, t: float) -> float:
         """A log timestamp as plant seconds: from the log's first frame for a wall-clock
@@ -214,14 +150,18 @@ class ReplayResult:
         in healthy standard deviations and CUSUM against its threshold, the faults it sees."""
         diag = self.session.diag
         cal = diag.calibration.residuals[r]
-        zs = [abs(w.features[r]) for w in self.windows if r in w.features]
-        cs = [w.cusum[r] for w in self.windows if r in w.cusum]
+        if self.maxima is not None:
+            z, c = self.maxima.z.get(r), self.maxima.cusum.get(r)
+        else:
+            zs = [abs(w.features[r]) for w in self.windows if r in w.features]
+            cs = [w.cusum[r] for w in self.windows if r in w.cusum]
+            z, c = (max(zs) if zs else None), (max(cs) if cs else None)
         fired = next((d.time for d in diag.detections if d.residual == r), None)
         return {
             "residual": r,
             "fired_at": self.plant_time(fired) if fired is not None else None,
-            "max_abs_z": max(zs) if zs else 0.0,
-            "max_cusum_ratio": (max(cs) / cal.threshold) if cs else 0.0,
+            "max_abs_z": z if z is not None else 0.0,
+            "max_cusum_ratio": (c / cal.threshold) if c is not None else 0.0,
             "faults": sorted(diag.design.signatures[r], key=lambda f: int(f[1:])),
         }
 
@@ -253,6 +193,7 @@ def _result(
 ) -> ReplayResult:
     start = session.first_time
     offset = start if start is not None and start > _WALL_CLOCK else 0.0
+    sink = session.diag.window_sink
     return ReplayResult(
         events,
         session.diag.windows,
@@ -264,6 +205,7 @@ def _result(
         time_offset=offset,
         time_scale=session.time_scale,
         fast=fast,
+        maxima=sink if isinstance(sink, WindowMaxima) else None,
     )
 
 
@@ -271,26 +213,52 @@ def _result(
 _PASSIVE = (Msg.HIL_COMMAND, Msg.HIL_FAULT_INJECT, Msg.HIL_PLANT_STATS, Msg.GW_ALARM, Msg.GW_STATUS)
 
 
+def _message(session: DiagnosisSession, name: str) -> Message | None:
+    return next((m for m in session.db.messages if m.name == name), None)
+
+
+def _ignored(session: DiagnosisSession) -> set[int]:
+    """The identifiers the fast path may skip: the passive messages and, when its payload
+    mass stays the model's, Drive_Status."""
+    ignore = {m.frame_id for m in session.db.messages if m.name in _PASSIVE}
+    status = _message(session, Msg.DRIVE_STATUS)
+    if status is not None:
+        ignore.add(status.frame_id)
+    return ignore
+
+
+def _mass_unchanged(session: DiagnosisSession, fa: FrameArrays) -> bool:
+    """Every Drive_Status frame of ``fa`` reports the model's payload mass (False: the mass
+    changes, or a status frame is malformed: the frame path applies or ignores it)."""
+    status = _message(session, Msg.DRIVE_STATUS)
+    if status is None:
+        return True
+    masses = {session.diag.model.m_pl}
+    for k in np.flatnonzero(fa.frame_id == status.frame_id).tolist():
+        try:
+            masses.add(decode_numbers(status, frame_bytes(fa, k))[Sig.drive_payload_mass])
+        except Exception:  # a malformed status frame: leave it to the frame path
+            return False
+    return len(masses) == 1
+
+
+def _note_injections(session: DiagnosisSession, fa: FrameArrays) -> None:
+    inject = _message(session, Msg.HIL_FAULT_INJECT)
+    if inject is not None:
+        for k in np.flatnonzero(fa.frame_id == inject.frame_id).tolist():
+            session.diag.note_injection(float(fa.time[k]), frame_bytes(fa, k))
+
+
 def _clean_block(session: DiagnosisSession, fa: FrameArrays) -> Block | None:
     """THE strategy choice: the samples of ``fa`` as one block if the fast path can take
     them (the same samples the frame-by-frame path would build), else None. Reads the
-    session's configuration only; changes nothing."""
+    session's configuration only; changes nothing. (:func:`_run_stream` makes the same
+    choice chunk by chunk.)"""
     if session.adapter is not None:
         return None  # vendor frames are translated frame by frame
-    db = session.db
-    ignore = {m.frame_id for m in db.messages if m.name in _PASSIVE}
-    status = next((m for m in db.messages if m.name == Msg.DRIVE_STATUS), None)
-    if status is not None:
-        masses = {session.diag.model.m_pl}
-        for k in np.flatnonzero(fa.frame_id == status.frame_id).tolist():
-            try:
-                masses.add(decode_numbers(status, frame_bytes(fa, k))[Sig.drive_payload_mass])
-            except Exception:  # a malformed status frame: leave it to the frame path
-                return None
-        if len(masses) > 1:
-            return None  # the payload mass changes: the frame path applies it in place
-        ignore.add(status.frame_id)
-    return assemble_clean(db, fa, ignore, session.diag.integrity.gap)
+    if not _mass_unchanged(session, fa):
+        return None  # the payload mass changes: the frame path applies it in place
+    return assemble_clean(session.db, fa, _ignored(session), session.diag.integrity.gap)
 
 
 def _run_block(
@@ -302,10 +270,7 @@ def _run_block(
 ) -> ReplayResult:
     """The fast path: ``block`` (of ``fa``, from :func:`_clean_block`) through the session."""
     diag = session.diag
-    inject = next((m for m in session.db.messages if m.name == Msg.HIL_FAULT_INJECT), None)
-    if inject is not None:
-        for k in np.flatnonzero(fa.frame_id == inject.frame_id).tolist():
-            diag.note_injection(float(fa.time[k]), frame_bytes(fa, k))
+    _note_injections(session, fa)
     diag.assembler.stats.frames += len(fa.time)
     if session.first_time is None:
         session.first_time = float(fa.time[0])
@@ -374,6 +339,134 @@ def replay(
     return _run_frames(session, frames, progress, chunk, started)
 
 
+def _run_stream(
+    session: DiagnosisSession, chunks: Iterable[FrameArrays], started: float
+) -> ReplayResult | None:
+    """The fast path over a log read piece by piece (any piece sizes give the same result
+    as :func:`_run_block` on the whole log: tested), in constant memory; None as soon as a
+    piece shows the log is not clean (the session is then spent: replay frame by frame)."""
+    diag = session.diag
+    stream = CleanStream(session.db, _ignored(session), diag.integrity.gap)
+    frames = 0
+    last_frame = last_sample = 0.0
+
+    def run(block: Block | None) -> None:
+        nonlocal last_sample
+        if block is not None:
+            diag.run_block(block)
+            last_sample = float(block.time[-1])
+
+    for fa in chunks:
+        if not len(fa.time):
+            continue
+        if not _mass_unchanged(session, fa):
+            return None
+        block = stream.push(fa)
+        if not stream.clean:
+            return None
+        _note_injections(session, fa)
+        diag.assembler.stats.frames += len(fa.time)
+        frames += len(fa.time)
+        if session.first_time is None:
+            session.first_time = float(fa.time[0])
+        last_frame = float(fa.time[-1])
+        run(block)
+    block = stream.finish()
+    if not stream.clean:
+        return None
+    run(block)
+    events = session.update(last_sample)
+    session.now = last_frame
+    session.due()
+    return _result(session, events, frames, started, fast=True)
+
+
+class _Steps:
+    """A file's replay's progress: the fast path by the bytes (a candump file) or frames
+    read, diagnosed as they are read; frame by frame (starting over, when the fast path
+    gave up), by the frames read of the frames the file's size suggests."""
+
+    def __init__(self, progress: ReplayProgress | None, size: int) -> None:
+        self.show = progress
+        self.size = max(1, size)
+        self.approx_frames = max(1.0, size / _CANDUMP_LINE_BYTES)
+
+    def _say(self, fraction: float, what: str) -> None:
+        if self.show is not None:
+            self.show(min(1.0, fraction), what)
+
+    def fast_bytes(self, done: int) -> None:
+        """A candump file on the fast path, by its bytes read."""
+        self._say(done / self.size, "diagnosis (fast path)")
+
+    def fast_frames(self, n: int) -> None:
+        """Any other log on the fast path, by its frames read."""
+        self._say(n / self.approx_frames, f"diagnosis (fast path): {n} frames")
+
+    def frames(self, n: int) -> None:
+        """Frame by frame, by the frames read and diagnosed."""
+        self._say(n / self.approx_frames, f"frame by frame: {n} frames")
+
+    def done(self) -> None:
+        self._say(1.0, "done")
+
+
+def _log_chunks(
+    path: Path, problems: LogProblems, steps: _Steps, chunk: int = READ_CHUNK
+) -> Iterator[FrameArrays]:
+    """The frames of a log as arrays, piece by piece (memory: a piece's): a candump file
+    ``chunk`` bytes at a time (numpy where the lines are clean, the full parser for the
+    pieces that are not), any other log (compressed, ASC, BLF: python-can's readers) by
+    the full parser, some ``chunk / 32`` frames at a time. ``problems``: what in the log
+    was not a usable frame, as :func:`frames_from_log` counts it."""
+    if path.suffix.lower() != ".gz" and detect_format(path) == "candump":
+
+        def lines(data: bytes, first: int) -> FrameArrays:
+            return frame_arrays(list(candump_frames(lines_of(data), first, problems)))
+
+        def parsed(fa: FrameArrays, first: int) -> None:
+            problems.times_seen(first, fa.time)
+
+        for fa, done in candump_chunks(path, lines, chunk, parsed=parsed):
+            steps.fast_bytes(done)
+            yield fa
+        return
+    frames = frames_from_log(path, problems)
+    n = 0
+    while batch := list(itertools.islice(frames, max(1, chunk // 32))):
+        n += len(batch)
+        steps.fast_frames(n)
+        yield frame_arrays(batch)
+
+
+def _replay_file(
+    session: DiagnosisSession,
+    new_session: Callable[[], DiagnosisSession],
+    path: Path,
+    progress: ReplayProgress | None,
+    chunk: int = READ_CHUNK,
+) -> ReplayResult:
+    """THE replay of a log file, streamed: the fast path piece by piece while the log is
+    clean; once it is not, frame by frame from the start on a ``new_session``, as the live
+    service would (memory constant in the log's length either way)."""
+    started = time.perf_counter()
+    steps = _Steps(progress, path.stat().st_size)
+    if session.adapter is None:  # vendor frames are translated frame by frame
+        problems = LogProblems()
+        result = _run_stream(session, _log_chunks(path, problems, steps, chunk), started)
+        if result is not None:
+            steps.done()
+            result.problems = problems
+            return result
+        session = new_session()
+    problems = LogProblems()
+    counted = _counted(frames_from_log(path, problems), steps.frames)
+    result = _run_frames(session, counted, None, 4096, started)
+    steps.done()
+    result.problems = problems
+    return result
+
+
 def _counted(frames: Iterable[Frame], tick: Callable[[int], None]) -> Iterator[Frame]:
     """``frames``, calling ``tick`` with the count every 4096 frames."""
     for n, frame in enumerate(frames, 1):
@@ -382,95 +475,33 @@ def _counted(frames: Iterable[Frame], tick: Callable[[int], None]) -> Iterator[F
         yield frame
 
 
-class _Steps:
-    """Where the steps of a file's replay sit in its progress: reading the log the first
-    40 %, the diagnosis the rest; a log diagnosed as it is read, by the frames read of the
-    frames its size suggests."""
-
-    def __init__(self, progress: ReplayProgress | None, size: int) -> None:
-        self.show = progress
-        self.approx_frames = max(1.0, size / _CANDUMP_LINE_BYTES)
-
-    def _say(self, fraction: float, what: str) -> None:
-        if self.show is not None:
-            self.show(fraction, what)
-
-    def reading_file(self, fraction: float) -> None:
-        """A clean candump file read into arrays, by the fraction of its bytes."""
-        self._say(0.4 * fraction, "reading the log")
-
-    def running(self, fraction: float) -> None:
-        """The fast path, by the fraction of the samples run."""
-        self._say(0.4 + 0.6 * fraction, "diagnosis")
-
-    def reading(self, n: int) -> None:
-        """Frames read by the full parser into memory."""
-        self._say(0.4 * n / self.approx_frames, f"reading: {n} frames")
-
-    def diagnosing(self, total: int) -> Callable[[int], None]:
-        """Frames diagnosed, of ``total`` read."""
-        return lambda n: self._say(0.4 + 0.6 * n / max(1, total), f"diagnosis: {n} frames")
-
-    def streaming(self, n: int) -> None:
-        """Frames read and diagnosed (a huge log)."""
-        self._say(n / self.approx_frames, f"{n} frames")
-
-    def done(self) -> None:
-        self._say(1.0, "done")
-
-
-def _replay_file(
-    session: DiagnosisSession, path: Path, progress: ReplayProgress | None
-) -> ReplayResult:
-    started = time.perf_counter()
-    size = path.stat().st_size
-    steps = _Steps(progress, size)
-    # A clean candump -L file straight into arrays; the session is untouched until the
-    # fast path is chosen.
-    fa = None
-    if (
-        session.adapter is None
-        and path.suffix.lower() != ".gz"
-        and detect_format(path) == "candump"
-    ):
-        fa = candump_arrays(path, steps.reading_file)
-    block = _clean_block(session, fa) if fa is not None else None
-    if fa is not None and block is not None:
-        result = _run_block(session, fa, block, steps.running, started)
-        result.problems = _backwards_in(fa)
-        return result
-    # Any other log through the full parser (its progress starts over): read whole, when
-    # it is not huge, so that the fast path may still take its frames.
-    problems = LogProblems()
-    frames = frames_from_log(path, problems)
-    if size < _READ_WHOLE_BYTES:
-        whole = list(_counted(frames, steps.reading))
-        fa = frame_arrays(whole) if whole and session.adapter is None else None
-        block = _clean_block(session, fa) if fa is not None else None
-        if fa is not None and block is not None:
-            result = _run_block(session, fa, block, None, started)  # quick: then "done"
-        else:
-            result = _run_frames(session, whole, steps.diagnosing(len(whole)), 4096, started)
-    else:
-        result = _run_frames(session, frames, steps.streaming, 4096, started)
-    steps.done()
-    result.problems = problems
-    return result
-
-
 def replay_log(
-    path: str | Path, files: SessionFiles, *, progress: ReplayProgress | None = None
+    path: str | Path,
+    files: SessionFiles,
+    *,
+    progress: ReplayProgress | None = None,
+    record: bool = True,
+    chunk: int = READ_CHUNK,
 ) -> ReplayResult:
-    """Replay the log file ``path`` through a session built from ``files`` (recording its
-    windows, for the timeline and plots): the one entry point of ``pywinch replay`` and
-    ``plot``. A :class:`~pywinch.errors.UsageError` names what is wrong with the options,
-    the files or the log (including a log without winch sensor frames)."""
+    """Replay the log file ``path`` through a session built from ``files``: the one entry
+    point of ``pywinch replay`` and ``plot``. Memory is constant in the log's length, but
+    for the windows kept with ``record`` (every decision window, for the plots: some 200 MB
+    an hour of log); without them ``residual_summary`` reads the same maxima off the
+    windows as they pass. ``chunk``: the bytes read at a time (tests split logs with small
+    ones). A :class:`~pywinch.errors.UsageError` names what is wrong with the options, the
+    files or the log (including a log without winch sensor frames)."""
     if not getattr(files, "time_scale", 1.0) > 0:
         raise UsageError("--time-scale must be > 0")
-    session, _ = build_session(files, record=True)
+
+    def new_session() -> DiagnosisSession:
+        session, _ = build_session(files, record=record)
+        session.diag.window_sink = WindowMaxima()
+        return session
+
+    session = new_session()
     log = check_log_path(path)
     try:
-        result = _replay_file(session, log, progress)
+        result = _replay_file(session, new_session, log, progress, chunk)
     except OSError as exc:
         raise UsageError(f"{path}: {exc.strerror or exc}") from None
     if result.samples == 0:

@@ -11,7 +11,7 @@ else (the caller then reads the log frame by frame with the full parser).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +20,14 @@ import numpy.typing as npt
 
 from pywinch.logs.reader import CANDUMP_FRAMES_RE
 
-__all__ = ["FrameArrays", "candump_arrays", "frame_arrays", "frame_bytes"]
+__all__ = [
+    "READ_CHUNK",
+    "FrameArrays",
+    "candump_arrays",
+    "candump_chunks",
+    "frame_arrays",
+    "frame_bytes",
+]
 
 
 @dataclass(frozen=True)
@@ -191,3 +198,67 @@ def _numpy_parse(buf: bytes | memoryview) -> FrameArrays | None:
 def frame_bytes(fa: FrameArrays, k: int) -> bytes:
     """The data of frame k."""
     return int(fa.payload[k]).to_bytes(8, "little")[: int(fa.length[k])]
+
+
+#: Bytes of a candump file :func:`candump_chunks` reads at a time (some 120,000 frames).
+READ_CHUNK = 1 << 22
+
+
+def candump_chunks(
+    path: Path,
+    lines: Callable[[bytes, int], FrameArrays],
+    chunk: int = READ_CHUNK,
+    piece: int = _CHUNK,
+    parsed: Callable[[FrameArrays, int], None] | None = None,
+) -> Iterator[tuple[FrameArrays, int]]:
+    """A candump file's frames as arrays, ``chunk`` bytes of whole lines at a time, each
+    with the bytes read so far: numpy over the raw bytes (``piece`` bytes at a time) where
+    every line is a classical 11-bit data frame of the common form, else ``lines(data,
+    first_line)`` (the caller's full parser, which counts what is not a frame) for the
+    piece that is not; ``parsed(arrays, first_line)`` is told of the pieces numpy read.
+    Memory is a chunk's, whatever the file's length; the pieces concatenated are the file
+    (a last line without its newline is handed to ``lines``)."""
+    carry = b""
+    line = 1  # the number of the first line of the next piece
+    done = 0
+    with path.open("rb") as fh:
+        while True:
+            block = fh.read(chunk)
+            done += len(block)
+            data = carry + block
+            cut = data.rfind(b"\n") + 1 if block else len(data)  # at the end: all that is left
+            carry = data[cut:]
+            parts: list[FrameArrays] = []
+            start = 0
+            while start < cut:
+                end = min(cut, start + piece)
+                if end < cut:  # whole lines (a line longer than a piece: to its end)
+                    nl = data.rfind(b"\n", start, end)
+                    if nl < 0:
+                        nl = data.find(b"\n", end, cut)
+                    end = nl + 1 if nl >= 0 else cut
+                fast = _numpy_parse(memoryview(data)[start:end])
+                if fast is not None:
+                    if parsed is not None:
+                        parsed(fast, line)
+                    parts.append(fast)
+                    line += len(fast.time)  # one frame a line
+                else:
+                    parts.append(lines(data[start:end], line))
+                    line += data.count(b"\n", start, end)
+                start = end
+            if parts:
+                yield _concat(parts), done
+            if not block:
+                return
+
+
+def _concat(parts: list[FrameArrays]) -> FrameArrays:
+    if len(parts) == 1:
+        return parts[0]
+    return FrameArrays(
+        np.concatenate([p.time for p in parts]),
+        np.concatenate([p.frame_id for p in parts]),
+        np.concatenate([p.length for p in parts]),
+        np.concatenate([p.payload for p in parts]),
+    )
