@@ -1,8 +1,8 @@
 """One executor layer for many independent jobs: a local process pool or a Dask cluster.
 
-``pywinch campaign`` (many simulated cases) and, later, ``pywinch replay LOG... --jobs N``
-(many logs) hand a module-level function of one picklable argument and a sequence of items
-to :func:`make_executor`'s executor and consume :class:`Outcome` s as they complete::
+``pywinch campaign`` (many simulated cases) and ``pywinch replay LOG... --jobs N`` (a
+fleet's logs, :mod:`pywinch.fleet`) hand a module-level function of one picklable argument
+and a sequence of items to :func:`make_executor`'s executor and consume :class:`Outcome` s as they complete::
 
     with make_executor(jobs=2) as ex:                  # or scheduler="tcp://host:8786"
         for out in ex.map_unordered(run_case, cases):

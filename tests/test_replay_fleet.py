@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 
 from pywinch.cli.main import main
-from pywinch.diagnosis.fleet import FleetOptions, expand_logs, fleet_summary, replay_fleet
+from pywinch.fleet import FleetOptions, expand_logs, fleet_summary, replay_fleet
 
 
 def _simulate(scenario: str, out: Path, seconds: float) -> Path:

@@ -49,26 +49,34 @@ def _replay_on_a_terminal(log: Path) -> tuple[int, str, str]:
     return proc.wait(), out, seen.decode("utf-8", "replace")
 
 
-@pytest.mark.parametrize("clean", [True, False], ids=["fast path", "frame by frame"])
+@pytest.mark.parametrize(
+    "kind", ["clean", "garbage", "lost"], ids=["fast path", "malformed line", "frame by frame"]
+)
 def test_replay_of_a_long_log_shows_progress_on_a_terminal(
-    long_log: Path, tmp_path: Path, clean: bool
+    long_log: Path, tmp_path: Path, kind: str
 ) -> None:
     log = long_log
-    if not clean:  # one malformed line: the frame-by-frame path, with its own progress
+    if kind == "garbage":  # one malformed line: counted, the log stays on the fast path
         log = tmp_path / "with-garbage.log"
         log.write_bytes(long_log.read_bytes() + b"garbage\n")
+    elif kind == "lost":  # a lost frame half-way: the fast path gives up, frame by frame
+        lines = long_log.read_bytes().splitlines(keepends=True)
+        lost = next(k for k in range(len(lines) // 2, len(lines)) if b" 101#" in lines[k])
+        log = tmp_path / "with-a-lost-frame.log"
+        log.write_bytes(b"".join(lines[:lost] + lines[lost + 1 :]))
     status, out, terminal = _replay_on_a_terminal(log)
     assert status == 0, terminal
     assert "alarm timeline:" in out
     steps = [s for s in terminal.split("\r") if s.startswith("[")]
     percents = [float(s.split("]")[1].split("%")[0]) for s in steps]
-    if clean:
-        assert "reading the log" in terminal and "diagnosis" in terminal
-    else:  # the fast path gives up at the garbage line; the bar starts over
+    if kind != "lost":  # one pass: read and diagnosed as it is read
+        assert "diagnosis (fast path)" in terminal and "frame by frame" not in terminal
+    else:  # the fast path gives up at the lost frame; the bar starts over
         last_start = max(k for k in range(len(percents)) if k == 0 or percents[k] < percents[k - 1])
         assert last_start > 0
         steps, percents = steps[last_start:], percents[last_start:]
-        assert "reading:" in steps[0] and "done" in steps[-1]
+        assert "frame by frame:" in steps[0]
+    assert "done" in steps[-1]
     assert len(steps) >= 5, terminal  # the bar moved
     assert percents == sorted(percents) and percents[-1] == 100.0
 

@@ -25,7 +25,8 @@ from pywinch.cli._common import number, print_json_record
 from pywinch.cli._diagnosis import add_design_arguments, print_not_computed
 from pywinch.contract import Signal
 from pywinch.diagnosis.alarms import AlarmEvent
-from pywinch.diagnosis.fleet import (
+from pywinch.diagnosis.replay import ReplayResult, replay_log
+from pywinch.fleet import (
     FleetOptions,
     FleetSummary,
     LogSummary,
@@ -35,7 +36,6 @@ from pywinch.diagnosis.fleet import (
     replay_fleet,
     size_of,
 )
-from pywinch.diagnosis.replay import ReplayResult, replay_log
 
 __all__ = ["add_parser", "run"]
 
@@ -141,7 +141,7 @@ def _is_fleet(logs: list[str]) -> bool:
 
 def run(args: argparse.Namespace) -> int:
     """Replay and print; exit status 1 when an alarm was raised, 0 when none (a fleet:
-    :func:`pywinch.diagnosis.fleet.fleet_exit_status`)."""
+    :func:`pywinch.fleet.fleet_exit_status`)."""
     if _is_fleet(args.log):
         return run_fleet(args)
     args.log = args.log[0]
