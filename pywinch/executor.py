@@ -2,7 +2,8 @@
 
 ``pywinch campaign`` (many simulated cases) and ``pywinch replay LOG... --jobs N`` (a
 fleet's logs, :mod:`pywinch.fleet`) hand a module-level function of one picklable argument
-and a sequence of items to :func:`make_executor`'s executor and consume :class:`Outcome` s as they complete::
+and a sequence of items to :func:`make_executor`'s executor and consume :class:`Outcome` s
+as they complete::
 
     with make_executor(jobs=2) as ex:                  # or scheduler="tcp://host:8786"
         for out in ex.map_unordered(run_case, cases):
