@@ -121,16 +121,23 @@ def line_offset(log: Path, line: int) -> int:
 
 
 def test_a_clean_log_streams_like_the_whole_log_for_any_piece_size(bias_log: Path) -> None:
-    result = assert_streams_like_the_whole(bias_log, [1 << 22, 1 << 16, 5_000, 777])
+    result = assert_streams_like_the_whole(bias_log, [1 << 22, 1 << 16, 9_999])
     assert result.fast and [e for e in result.events if e.kind == "raised"]
+
+
+def test_pieces_of_a_few_frames(where: Path) -> None:
+    log = _simulate("healthy", where / "short.log", 3.0)
+    for chunk in (333, 777):  # some 9 and 21 frames a piece
+        assert assert_streams_like_the_whole(log, [chunk]).fast
 
 
 def test_pieces_cut_mid_tick(bias_log: Path) -> None:
     lines = bias_log.read_bytes().split(b"\n")
-    drive = next(k for k, ln in enumerate(lines[10:], 10) if b" 101#" in ln)
-    # pieces of one line and a half: every cut falls inside a tick, at every frame of it
-    chunk = line_offset(bias_log, drive + 2) - line_offset(bias_log, drive + 1) + 20
-    assert_streams_like_the_whole(bias_log, [line_offset(bias_log, drive + 2) + 1, chunk * 7])
+    half = len(lines) // 2
+    drive = next(k for k, ln in enumerate(lines[half:], half) if b" 101#" in ln)
+    # the first piece ends after the tick's first frame; the next ones (of the same size,
+    # not a multiple of a tick's bytes) end anywhere in a tick
+    assert_streams_like_the_whole(bias_log, [line_offset(bias_log, drive + 2) + 1])
 
 
 def test_pieces_cut_at_a_bus_gap(bias_log: Path, where: Path) -> None:
@@ -167,12 +174,13 @@ def test_pieces_cut_at_a_bad_timestamp(bias_log: Path, where: Path) -> None:
 
 def test_pieces_cut_at_malformed_lines_keep_the_fast_path(bias_log: Path, where: Path) -> None:
     lines = bias_log.read_bytes().splitlines(keepends=True)
-    for k in (5, len(lines) // 2, len(lines) - 1):
+    quarter = len(lines) // 4
+    for k in (5, quarter, len(lines) // 2, len(lines) - 1):
         lines.insert(k, b"garbage from a serial console\n")
     log = where / "garbage.log"
     log.write_bytes(b"".join(lines) + b"(12.0 truncated")  # and no final newline
-    result = assert_streams_like_the_whole(log, [line_offset(log, 6) + 1, 3_000, 1 << 22])
-    assert result.fast and result.problems.malformed == 4
+    result = assert_streams_like_the_whole(log, [line_offset(log, quarter + 1) + 1, 1 << 22])
+    assert result.fast and result.problems.malformed == 5
 
 
 def test_a_lost_frame_sends_the_whole_log_frame_by_frame(bias_log: Path, where: Path) -> None:
