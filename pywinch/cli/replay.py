@@ -96,13 +96,13 @@ class _ProgressBar:
     """A one-line progress bar on standard error (the replay says how far it is)."""
 
     def __init__(self) -> None:
-        self._shown = -1
+        self._shown = (-1, "")
 
     def __call__(self, fraction: float, what: str) -> None:
         permille = int(1000 * min(1.0, max(0.0, fraction)))
-        if permille == self._shown:
+        if (permille, what) == self._shown:
             return
-        self._shown = permille
+        self._shown = (permille, what)
         bar = "#" * (permille // 25)
         sys.stderr.write(f"\r[{bar:<40}] {permille / 10:5.1f} %  {what:<24}")
         sys.stderr.flush()
