@@ -200,8 +200,9 @@ def frame_bytes(fa: FrameArrays, k: int) -> bytes:
     return int(fa.payload[k]).to_bytes(8, "little")[: int(fa.length[k])]
 
 
-#: Bytes of a candump file :func:`candump_chunks` reads at a time (some 120,000 frames).
-READ_CHUNK = 1 << 22
+#: Bytes of a candump file :func:`candump_chunks` reads at a time (some 30,000 frames: the
+#: progress bar moves every megabyte).
+READ_CHUNK = 1 << 20
 
 
 def candump_chunks(
