@@ -80,7 +80,11 @@ def test_a_directory_or_a_missing_file_given_as_the_log(
 ) -> None:
     extra = ["-o", str(tmp_path / "cal.toml")] if command == "calibrate" else []
     directory = str(wrong["directory"])
-    _fails_cleanly(capsys, [command, directory, *extra], "is a directory, not a log file")
+    # replay takes a directory as a fleet's logs (issue 15): one without files says so
+    expected = (
+        "a directory without log files" if command == "replay" else "is a directory, not a log file"
+    )
+    _fails_cleanly(capsys, [command, directory, *extra], expected)
     missing = str(tmp_path / "nope.log")
     _fails_cleanly(capsys, [command, missing, *extra], f"{missing}: no such file")
 
