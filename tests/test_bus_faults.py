@@ -36,7 +36,7 @@ from tests.bus_faults_support import (
     restart,
     usual_delay,
 )
-from tests.diagnosis_support import run, session
+from tests.diagnosis_support import Drained, Until, run, session
 
 DRIVE_MEMBERS = DRIVE_GROUP
 
@@ -197,6 +197,14 @@ def test_reordered_frames() -> None:
     check(reorder(list(fault_frames("f1")), DISTURBED_BY - 1.0, 1.0, 3), "f1", None)
 
 
+@pytest.mark.parametrize(("fault", "t0"), [("f1", DISTURBED_BY - 1.0), ("f3", 1.0)])
+def test_heavy_reordering(fault: str, t0: float) -> None:
+    # Every third frame moved by up to three places for 1 s: a depth frame lands a tick
+    # early or late among the drive's; placed by arrival, r33 (z'') saw a step: an alarm.
+    result = check(reorder(list(fault_frames(fault)), t0, 1.0, 1, spread=3), fault, None)
+    assert result.stats.invalid == 0
+
+
 def test_two_logs_joined_with_cat() -> None:
     frames = joined(list(healthy(4.0)), list(fault_frames("f1")))
     result = run(frames)
@@ -234,6 +242,16 @@ def test_live_and_replay_agree_on_a_disturbed_log() -> None:
     key = [(e.time, e.kind, e.residuals, e.sensors) for e in offline.events]
     assert [(e.time, e.kind, e.residuals, e.sensors) for e in events] == key
     assert live.status().integrity == offline.session.status().integrity
+    # what GW_Integrity and GW_Diagnosis say at the end, every page (counters aside)
+    for page in range(3):
+        said = [
+            s.alarms.integrity.values(s.status(), s.alarms.degraded(s.status()), page)
+            for s in (live, offline.session)
+        ]
+        assert said[0] == said[1]
+    assert live.alarms.diagnosis.values(live.alarms.diagnosis_isolation(), True) == (
+        offline.session.alarms.diagnosis.values(offline.session.alarms.diagnosis_isolation(), True)
+    )
 
 
 # ---- random disturbances on a healthy run ---------------------------------------------------
@@ -270,8 +288,8 @@ def test_random_disturbances_raise_no_fault_alarm(
             frames = gap(frames, t0, length, {SENSOR_ID[SENSORS[k]]})
         elif kind == "repeat":
             frames = repeat_block(frames, t0, length, 1 + k % 3)
-        elif kind == "reorder":
-            frames = reorder(frames, t0, length, k)
+        elif kind == "reorder":  # frames moved by up to 1, 2 or 3 places
+            frames = reorder(frames, t0, length, k, spread=1 + k % 3)
         elif kind == "time":
             frames = bad_time(frames, t0, [1.0, math.inf, 1e9, -1.0][k % 4])
         else:
@@ -288,6 +306,7 @@ def test_a_restart_of_the_plant_under_the_live_service() -> None:
     import threading
     import time
 
+    from pywinch import _core
     from pywinch.bus import open_bus
     from pywinch.diagnosis.live import run_live
     from pywinch.hil import HostOptions, build_node, serve
@@ -298,6 +317,8 @@ def test_a_restart_of_the_plant_under_the_live_service() -> None:
     live = session()
     done = threading.Event()
     started: list[float] = []
+    nodes: list[_core.PlantNode] = []
+    drained = Drained()  # a loaded machine leaves frames queued when the plant is done
 
     def plants() -> None:
         first = Scenario(name="before", duration=2.0, seed=3, profile={"kind": "lower_hoist"})
@@ -308,8 +329,9 @@ def test_a_restart_of_the_plant_under_the_live_service() -> None:
             if k:
                 time.sleep(0.3)
             started.append(time.time())
+            nodes.append(build_node(sc))
             try:
-                serve(bus, build_node(sc), HostOptions(time_scale=1.0, duration=sc.duration))
+                serve(bus, nodes[-1], HostOptions(time_scale=1.0, duration=sc.duration))
             finally:
                 bus.shutdown()
         done.set()
@@ -317,7 +339,8 @@ def test_a_restart_of_the_plant_under_the_live_service() -> None:
     plant = threading.Thread(target=plants)
     plant.start()
     try:
-        run_live(live, diag_bus, listen_only=False, should_stop=done.is_set)
+        stop = Until(lambda: done.is_set() and drained.done(nodes), "the plants' frames")
+        run_live(live, diag_bus, listen_only=False, should_stop=stop, on_frame=drained.on_frame)
     finally:
         plant.join()
         diag_bus.shutdown()

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 
 from cantools.database.can import Database
 
+from pywinch.contract import IntegCondition as Kind
 from pywinch.dbc import cycle_time_s
 from pywinch.diagnosis.assembly import _counter_layout, stream_timeout
 
@@ -86,15 +87,16 @@ class IntegrityEvent:
     detail: str = ""
 
 
-#: The kinds of event, for the counts and the timeline.
+#: The kinds of event, for the counts and the timeline (the DBC's GW_Integrity.integ_condition
+#: labels, so that the bus reports them by the same names).
 KINDS = (
-    "bus_gap",
-    "tick_gap",
-    "log_segment",
-    "time_jump",
-    "bad_timestamp",
-    "duplicates",
-    "counter_jump",
+    Kind.bus_gap.name,
+    Kind.tick_gap.name,
+    Kind.log_segment.name,
+    Kind.time_jump.name,
+    Kind.bad_timestamp.name,
+    Kind.duplicates.name,
+    Kind.counter_jump.name,
 )
 
 
@@ -106,6 +108,7 @@ class IntegrityStats:
     dropped: int = 0  # frames never handed to the assembler (bad time, copies)
     copies: int = 0  # of them copies (duplicated or replayed frames)
     segments: int = 1  # the log's / the bus's continuous segments so far
+    samples_lost: int = 0  # drive ticks that fell into bus and tick gaps (never assembled)
 
 
 # A frame handed on: (timestamp, identifier, data, action for the assembler)
@@ -195,6 +198,8 @@ class StreamIntegrity:
         self.stall = STALL / time_scale
         # the drive's messages: their ticks are the samples (``clock``: its frames)
         self.clock_ids = frozenset(i for i, tr in self.tracks.items() if tr.name in clock)
+        # the drive's tick on the timestamps' clock (the samples lost in a gap)
+        self.tick = min((self.tracks[i].cycle for i in self.clock_ids), default=0.001 / time_scale)
         self.last_clock = -math.inf
         self.clock: float | None = None  # the latest timestamp taken
         self.last_sensor: float | None = None  # the latest sensor frame taken
@@ -338,15 +343,16 @@ class StreamIntegrity:
             track.run_next = (counter + 1) % track.modulus
             return []  # a copy (before it can look like a gap or a jump)
         if backwards:
-            self._segment(t, "log_segment", f"time back by {(self.clock or t) - t:.6g} s")
+            self._segment(t, Kind.log_segment.name, f"time back by {(self.clock or t) - t:.6g} s")
             action = SEGMENT
         elif self.last_sensor is not None and t - self.last_sensor > self.gap:
             quiet = t - self.last_sensor
             if counter == track.next:  # delayed, not lost: the samples go on
                 if quiet > self.stall:
-                    self._event(t, "time_jump", (), f"+{quiet:.6g} s, counters going on")
+                    self._event(t, Kind.time_jump.name, (), f"+{quiet:.6g} s, counters going on")
             else:
-                self._segment(t, "bus_gap", f"every node silent {quiet:.6g} s")
+                self._segment(t, Kind.bus_gap.name, f"every node silent {quiet:.6g} s")
+                self._lost_ticks(quiet)
                 action = SEGMENT
         elif frame_id in self.clock_ids and track.next is not None and counter != track.next:
             # The drive's ticks are the samples: a hole in them (silent, or a counter jump
@@ -355,7 +361,10 @@ class StreamIntegrity:
             ahead = (counter - track.next) % track.modulus
             own = (t - track.last_time) / track.cycle  # its own silence, in frames
             if quiet > self.gap:
-                self._segment(t, "tick_gap", f"the drive (the sample clock) silent {quiet:.6g} s")
+                self._segment(
+                    t, Kind.tick_gap.name, f"the drive (the sample clock) silent {quiet:.6g} s"
+                )
+                self._lost_ticks(quiet)
                 action = SEGMENT
             elif ahead < track.modulus // 2 and ahead > own + JITTER:
                 if track.counter_mask >> (8 * len(data)):
@@ -375,7 +384,8 @@ class StreamIntegrity:
                     detail = f"{track.name} counter +{jump} alone: realigned to its siblings"
                 else:
                     detail = f"the drive (the sample clock) counter +{ahead}"
-                self._segment(t, "tick_gap", detail, keep_offsets=True)
+                self._segment(t, Kind.tick_gap.name, detail, keep_offsets=True)
+                self.stats.samples_lost += 1 if alone else ahead  # the hole in the grid
                 action = SEGMENT
                 if alone:
                     track.offset = (track.offset + jump) % track.modulus
@@ -387,7 +397,7 @@ class StreamIntegrity:
             if 0 < ahead < track.modulus // 2:
                 explained = (t - track.last_time) / track.cycle + JITTER
                 if ahead > explained:
-                    self._event(t, "counter_jump", (track.name,), f"+{ahead} frames")
+                    self._event(t, Kind.counter_jump.name, (track.name,), f"+{ahead} frames")
                     action = RESTART
             elif ahead:  # behind: reordered or a copy of a frame not remembered
                 self.clock = max(self.clock or t, t)
@@ -423,7 +433,7 @@ class StreamIntegrity:
         self.stats.copies += 1
         now = self.clock if self.clock is not None else 0.0
         if self._dup_last is None or now - self._dup_last > COPIES_QUIET:
-            self._event(now, "duplicates", (track.name,), "copies of frames already taken")
+            self._event(now, Kind.duplicates.name, (track.name,), "copies of frames already taken")
         self._dup_last = now
         return True
 
@@ -435,9 +445,13 @@ class StreamIntegrity:
         self.clock = t
         self.last_sensor = None
 
+    def _lost_ticks(self, quiet: float) -> None:
+        """The drive ticks a silence of ``quiet`` seconds between two frames left out."""
+        self.stats.samples_lost += max(0, round(quiet / self.tick) - 1)
+
     def _drop_time(self, t: float, detail: str) -> None:
         self.stats.dropped += 1
-        self._event(t, "bad_timestamp", (), detail)
+        self._event(t, Kind.bad_timestamp.name, (), detail)
 
     def _event(self, t: float, kind: str, streams: tuple[str, ...], detail: str) -> None:
         self.stats.events[kind] += 1

@@ -43,12 +43,14 @@ import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TextIO
-
-import can
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, TextIO
 
 from pywinch.canerror import CAN_ERR_FLAG
 from pywinch.errors import Error, UsageError
+
+if TYPE_CHECKING:
+    import can
 
 __all__ = [
     "CANDUMP_FRAME",
@@ -58,12 +60,34 @@ __all__ = [
     "FD_LENGTHS",
     "LogEntry",
     "LogFormatError",
+    "candump_entry",
     "check_log_path",
     "detect_format",
     "parse_candump_line",
     "read_candump_lines",
     "read_log",
 ]
+
+_CAN: ModuleType | None = None
+
+
+def _can() -> ModuleType:
+    """python-can, imported on first use: ``import can`` costs 0.15-0.5 s (it imports every
+    interface and asyncio), and a clean candump log decoded or replayed by the numpy readers
+    never makes a can.Message."""
+    global _CAN
+    if _CAN is None:
+        import can as module
+
+        _CAN = module
+    return _CAN
+
+
+def _message(**fields: Any) -> can.Message:
+    """A can.Message of ``fields``."""
+    message: can.Message = _can().Message(**fields)
+    return message
+
 
 #: The payload lengths a CAN FD frame can have.
 FD_LENGTHS = frozenset((0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64))
@@ -150,7 +174,7 @@ def _make(
 ) -> can.Message:
     ident, extended, error = can_id
     if error:
-        return can.Message(
+        return _message(
             timestamp=timestamp or 0.0,
             arbitration_id=ident,
             is_extended_id=False,
@@ -160,7 +184,7 @@ def _make(
             check=False,
         )
     if remote_dlc is not None:
-        return can.Message(
+        return _message(
             timestamp=timestamp or 0.0,
             arbitration_id=ident,
             is_extended_id=extended,
@@ -175,7 +199,7 @@ def _make(
             raise LogFormatError(f"{len(data)} bytes is not a CAN FD length")
     elif len(data) > 8:
         raise LogFormatError(f"{len(data)} data bytes in a classical CAN frame")
-    return can.Message(
+    return _message(
         timestamp=timestamp or 0.0,
         arbitration_id=ident,
         is_extended_id=extended,
@@ -300,7 +324,7 @@ def parse_candump_line(line: str) -> tuple[float | None, can.Message]:
     if fast is not None:
         stamp, channel, ident, data, direction = fast.groups()
         timestamp = float(stamp)
-        return timestamp, can.Message(
+        return timestamp, _message(
             timestamp=timestamp,
             arbitration_id=int(ident, 16),
             is_extended_id=False,
@@ -317,23 +341,30 @@ def parse_candump_line(line: str) -> tuple[float | None, can.Message]:
     return _parse_long(fields)
 
 
+def candump_entry(number: int, raw: str, after_error: bool) -> tuple[LogEntry | None, bool]:
+    """Line ``number`` of candump text as a :class:`LogEntry` (None for a blank line, or an
+    ``-e`` explanation line after an error frame: ``after_error``), and whether the next
+    line follows an error frame. The one step of :func:`read_candump_lines`."""
+    if not raw.strip():
+        return None, after_error
+    if after_error and raw.startswith("\t"):
+        return None, after_error  # candump -e: the explanation of the error frame above
+    text = raw.rstrip("\r\n")
+    try:
+        timestamp, message = parse_candump_line(text)
+    except (LogFormatError, ValueError) as exc:
+        return LogEntry(line=number, message=None, problem=str(exc), text=text), False
+    entry = LogEntry(line=number, message=message, timestamp=timestamp, text=text)
+    return entry, bool(message.is_error_frame)
+
+
 def read_candump_lines(lines: Iterable[str], first_line: int = 1) -> Iterator[LogEntry]:
     """Parse candump text lines; blank lines and ``-e`` explanation lines are skipped."""
     after_error = False
     for number, raw in enumerate(lines, first_line):
-        if not raw.strip():
-            continue
-        if after_error and raw.startswith("\t"):
-            continue  # candump -e: the explanation of the error frame above
-        text = raw.rstrip("\r\n")
-        try:
-            timestamp, message = parse_candump_line(text)
-        except (LogFormatError, ValueError) as exc:
-            after_error = False
-            yield LogEntry(line=number, message=None, problem=str(exc), text=text)
-            continue
-        after_error = message.is_error_frame
-        yield LogEntry(line=number, message=message, timestamp=timestamp, text=text)
+        entry, after_error = candump_entry(number, raw, after_error)
+        if entry is not None:
+            yield entry
 
 
 def check_log_path(path: str | Path) -> Path:
@@ -385,15 +416,20 @@ def detect_format(path: Path) -> str:
 _ASC_CLOCK_RE = re.compile(r"(\d{1,2}:\d{2}:\d{2})\.(\d{1,2})(?=\s)")
 
 
-class _AscReader(can.ASCReader):
+def _asc_reader(text: TextIO) -> Iterable[can.Message]:
     """python-can's ASC reader taking a header time with one or two fraction digits as
     python-can's writer wrote it: milliseconds without their zero padding (``.1`` is 1 ms,
     not 100 ms; see :mod:`pywinch.logs.writer`)."""
+    base: Any = _can().ASCReader
 
-    @staticmethod
-    def _datetime_to_timestamp(datetime_string: str) -> float:
-        padded = _ASC_CLOCK_RE.sub(lambda m: f"{m[1]}.{int(m[2]):03d}", datetime_string)
-        return float(can.ASCReader._datetime_to_timestamp(padded))
+    class _AscReader(base):  # type: ignore[misc]
+        @staticmethod
+        def _datetime_to_timestamp(datetime_string: str) -> float:
+            padded = _ASC_CLOCK_RE.sub(lambda m: f"{m[1]}.{int(m[2]):03d}", datetime_string)
+            return float(base._datetime_to_timestamp(padded))
+
+    reader: Iterable[can.Message] = _AscReader(text, relative_timestamp=False)
+    return reader
 
 
 def _read_python_can(reader: Iterable[can.Message], path: Path) -> Iterator[LogEntry]:
@@ -431,7 +467,7 @@ def read_log(source: str | Path, stdin: TextIO | None = None) -> Iterator[LogEnt
     kind = detect_format(path)
     if kind == "blf":
         try:
-            reader = can.BLFReader(path)
+            reader = _can().BLFReader(path)
         except OSError:
             raise
         except Exception as exc:  # struct.error, BLFParseError, ValueError from its dates
@@ -453,7 +489,7 @@ def read_log(source: str | Path, stdin: TextIO | None = None) -> Iterator[LogEnt
         return
     with _open_text(path) as text:
         if kind == "asc":
-            yield from _read_python_can(_AscReader(text, relative_timestamp=False), path)
+            yield from _read_python_can(_asc_reader(text), path)
             return
         line = 0
         try:
