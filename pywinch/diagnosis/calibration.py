@@ -119,7 +119,7 @@ def _residual_windows(
     residuals: list[str], model: WinchModel, meas: dict[str, np.ndarray], window: int, dt: float
 ) -> dict[str, np.ndarray]:
     bank = ResidualBank([GENERATORS[r] for r in residuals], model, dt)
-    res = bank.compute(algebraic_signals(meas, model), residuals)
+    res = bank.compute(algebraic_signals(meas, model, dt=dt), residuals)
     n = len(next(iter(meas.values()))) // window * window
     return {r: res[r][:n].reshape(-1, window).mean(axis=1) for r in residuals}
 

@@ -99,13 +99,14 @@ def algebraic_signals(
     m: WinchModel,
     last: dict[str, float] | None = None,
     wanted: AbstractSet[str] | None = None,
+    dt: float = 1e-3,
 ) -> dict[str, FloatArray]:
     """Per-sample algebraic signals (SI) from measurements in the DBC's units.
 
     Only the signals whose measurements are present are computed, and of those only the
     ``wanted`` ones (default all). ``last`` carries the previous block's last samples (for
     the one backward difference), so that a signal is the same whether the samples come in
-    one block or in many.
+    one block or in many; ``dt`` is the sample time [s] of that difference.
     """
 
     def want(*names: str) -> bool:
@@ -167,9 +168,11 @@ def algebraic_signals(
         out["wire_spring"] = ea / length * delta  # C25, C31
         out["delta_over_L"] = delta / length
         # b_w δ' = τ_w E A δ'/L = τ_w E A [d(δ/L)/dt + δ r_d θ_d'/L²]  (C25, C27, C32); the
-        # second part is small and takes θ_d' as a backward difference.
+        # second part takes θ_d' as a backward difference [rad/s]. It is small on a long
+        # wire only: τ_w m g v / L, 1.3σ of r33 hoisting 40 kg at 0.3 m/s through 1.5 m
+        # (without the 1/dt it was 1000x too small, and short wires raised false r33).
         dtheta = np.diff(theta_d, prepend=prev)  # the previous block's last sample carries over
-        out["delta_dL"] = delta * m.r_d * dtheta / length**2
+        out["delta_dL"] = delta * m.r_d * (dtheta / dt) / length**2
     for suffix, xs, ys, shaft in (
         ("1", "x_inn", "y_inn", "theta_r"),
         ("2", "x_inn2", "y_inn2", "theta_d"),
@@ -513,7 +516,7 @@ class ResidualStage:
         self.suspended = newly
         active = [r for r in self.names if r not in newly]
         wanted = self.bank.signals(active)
-        signals = algebraic_signals(meas, self.model, self._last, wanted)
+        signals = algebraic_signals(meas, self.model, self._last, wanted, self.dt)
         res = self.bank.compute(signals, active)
         filled = quality.filled
         values: dict[str, FloatArray] = {}
