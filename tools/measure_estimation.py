@@ -23,6 +23,8 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+from pywinch.contract import AlarmIsolation, CmdProfile
+
 # fault: (mode, value, truth in the report unit)
 FULL: dict[str, tuple[str, float, float]] = {
     "f1": ("set", 15.6, 10.4),  # R_s 5.2 -> 15.6 Ohm: ΔR_s
@@ -43,9 +45,10 @@ FULL: dict[str, tuple[str, float, float]] = {
 }
 # (name, profile, payload [kg], initial depth [m], onset [s], seed)
 POINTS: tuple[tuple[str, dict[str, Any], float, float, float, int], ...] = (
-    ("lower_hoist 15 kg", {"kind": "lower_hoist"}, 15.0, 10.0, 6.0, 5101),
-    ("hold 35 kg", {"kind": "hold"}, 35.0, 14.0, 5.3, 5102),
-    ("0.5 m/s down 35 kg", {"kind": "constant_speed", "speed": 0.5}, 35.0, 6.0, 4.7, 5103),
+    ("lower_hoist 15 kg", {"kind": CmdProfile.lower_hoist.name}, 15.0, 10.0, 6.0, 5101),
+    ("hold 35 kg", {"kind": CmdProfile.hold.name}, 35.0, 14.0, 5.3, 5102),
+    ("0.5 m/s down 35 kg", {"kind": CmdProfile.constant_speed.name, "speed": 0.5}, 35.0, 6.0,
+     4.7, 5103),
 )
 DURATION_AFTER = 9.0  # seconds of evidence after the onset
 
@@ -119,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     for f in args.faults:
         cells = []
         for r in (r for r in rows if r["fault"] == f):
-            if not r["detected"] or r["outcome"] == "no_fault":
+            if not r["detected"] or r["outcome"] == AlarmIsolation.no_fault.name:
                 cells.append("not detected")
             elif "error_pct" not in r:
                 where = "in set" if f in r["candidates"] else "NOT in set"

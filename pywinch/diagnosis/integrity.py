@@ -399,6 +399,14 @@ class StreamIntegrity:
                 if ahead > explained:
                     self._event(t, Kind.counter_jump.name, (track.name,), f"+{ahead} frames")
                     action = RESTART
+            elif ahead and t - track.last_time >= 0.5 * track.cycle:
+                # "behind" but a cycle after its predecessor, and no copy: not an old frame
+                # come late but the count jumped into the other half of a short counter
+                # (Bearing1's 4-bit counter +57 = 7 behind): the stream restarts, else its
+                # frames are dropped as copies and it rejoins misaligned (a false r20)
+                back = track.modulus - ahead
+                self._event(t, Kind.counter_jump.name, (track.name,), f"-{back} frames")
+                action = RESTART
             elif ahead:  # behind: reordered or a copy of a frame not remembered
                 self.clock = max(self.clock or t, t)
                 return [(t, frame_id, data, PASS)]  # the assembler drops it, counted
