@@ -43,6 +43,30 @@ def _contiguous(counters: npt.NDArray[np.int64], bits: int) -> bool:
     return bool((step == 1).all())
 
 
+def _on_grid(
+    k: npt.NDArray[np.int64],
+    dk: npt.NDArray[np.int64],
+    values: dict[str, npt.NDArray[np.float64]],
+) -> tuple[dict[str, npt.NDArray[np.float64]], npt.NDArray[np.uint8]]:
+    """The slow (depth) signals on the sample grid ``k``: linear between the ticks ``dk``
+    their frames fell on, held at the first value before it and at the last after it;
+    and their quality (FRESH on a tick a frame fell on, else HELD)."""
+    idx = np.searchsorted(dk, k, side="right") - 1
+    before = idx < 0
+    idx0 = np.clip(idx, 0, len(dk) - 1)
+    idx1 = np.clip(idx + 1, 0, len(dk) - 1)
+    k0, k1 = dk[idx0], dk[idx1]
+    has_next = (idx + 1 < len(dk)) & ~before
+    ok = has_next & (k1 > k0)
+    w = np.where(ok, (k - k0) / np.where(ok, k1 - k0, 1), 0.0)
+    slow: dict[str, npt.NDArray[np.float64]] = {}
+    for sig, v in values.items():
+        a = np.where(before, v[0], v[idx0])
+        b = np.where(before, v[0], np.where(has_next, v[idx1], v[idx0]))
+        slow[sig] = a + w * (b - a)
+    return slow, np.where(~before & (k == k0), FRESH, HELD).astype(np.uint8)
+
+
 def assemble_clean(
     db: Database, fa: FrameArrays, ignore_ids: set[int], max_gap: float = math.inf
 ) -> Block | None:
@@ -97,23 +121,8 @@ def assemble_clean(
     if dk[0] > ticks or (len(dk) > 1 and np.diff(dk).max() > ticks):
         return None  # a depth outage: the frame path marks it LOST
     dec = MessageDecoder(msg).decode(dpay)
-    k = np.arange(n)
-    idx = np.searchsorted(dk, k, side="right") - 1
-    before = idx < 0
-    idx0 = np.clip(idx, 0, len(dk) - 1)
-    idx1 = np.clip(idx + 1, 0, len(dk) - 1)
-    k0, k1 = dk[idx0], dk[idx1]
-    has_next = (idx + 1 < len(dk)) & ~before
-    ok = has_next & (k1 > k0)
-    w = np.where(ok, (k - k0) / np.where(ok, k1 - k0, 1), 0.0)
-    slow: dict[str, npt.NDArray[np.float64]] = {}
-    for sig, values in dec.items():
-        if sig.endswith("_counter"):
-            continue
-        a = np.where(before, values[0], values[idx0])
-        b = np.where(before, values[0], np.where(has_next, values[idx1], values[idx0]))
-        slow[sig] = a + w * (b - a)
-    q_slow = np.where(~before & (k == k0), FRESH, HELD).astype(np.uint8)
+    values = {sig: v for sig, v in dec.items() if not sig.endswith("_counter")}
+    slow, q_slow = _on_grid(np.arange(n), dk, values)
     quality = {s: np.full(n, FRESH, dtype=np.uint8) for s in (*DRIVE_GROUP, *SAME_RATE)}
     quality[SLOW[0]] = q_slow
     payloads = {s: streams[s][1] for s in (*DRIVE_GROUP, *SAME_RATE)}
@@ -297,22 +306,8 @@ class CleanStream:
         if end <= self._emitted:
             return None
         n = end - self._emitted
-        k = np.arange(self._emitted, end)
         dk = self._dk
-        idx = np.searchsorted(dk, k, side="right") - 1
-        before = idx < 0
-        idx0 = np.clip(idx, 0, len(dk) - 1)
-        idx1 = np.clip(idx + 1, 0, len(dk) - 1)
-        k0, k1 = dk[idx0], dk[idx1]
-        has_next = (idx + 1 < len(dk)) & ~before
-        ok = has_next & (k1 > k0)
-        w = np.where(ok, (k - k0) / np.where(ok, k1 - k0, 1), 0.0)
-        slow: dict[str, npt.NDArray[np.float64]] = {}
-        for sig, values in self._dvals.items():
-            a = np.where(before, values[0], values[idx0])
-            b = np.where(before, values[0], np.where(has_next, values[idx1], values[idx0]))
-            slow[sig] = a + w * (b - a)
-        q_slow = np.where(~before & (k == k0), FRESH, HELD).astype(np.uint8)
+        slow, q_slow = _on_grid(np.arange(self._emitted, end), dk, self._dvals)
         quality = {s: np.full(n, FRESH, dtype=np.uint8) for s in _MAIN}
         quality[SLOW[0]] = q_slow
         block = Block(
