@@ -34,8 +34,8 @@ from pywinch.diagnosis.detection import WindowResult
 from pywinch.diagnosis.estimation import NOMINAL
 from pywinch.diagnosis.isolation import Isolation
 from pywinch.diagnosis.model import WinchModel, nominal_model
+from pywinch.diagnosis.pipeline import shipped_sensitivity
 from pywinch.diagnosis.replay import ReplayResult, replay, replay_arrays
-from pywinch.diagnosis.sensitivity import SensitivityTable, load_sensitivity
 from pywinch.diagnosis.session import DiagnosisSession, Frame
 from pywinch.hil import build_node, node_frame_arrays
 from pywinch.logs.arrays import FrameArrays
@@ -51,11 +51,6 @@ _ALARM_KINDS = ("raised", "updated")
 @cache
 def _design() -> tuple[DiagnosisDesign, Calibration]:
     return load_design(), load_calibration()
-
-
-@cache
-def _sensitivity() -> SensitivityTable:
-    return load_sensitivity()
 
 
 def _jsonable(value: Any) -> Any:
@@ -111,7 +106,7 @@ def size_record(case: Case, iso: Isolation) -> dict[str, Any] | None:
     if case.fault is None or iso.leading != case.fault or est is None or not est.estimated:
         return None
     truth = true_size(case, nominal_model({"m_pl": case.payload_kg}))
-    scale = _sensitivity().faults[case.fault].report_scale
+    scale = shipped_sensitivity().faults[case.fault].report_scale
     value, two_sigma = est.value / scale, est.two_sigma / scale
     if truth is None or truth == 0 or not np.isfinite(value):
         return None

@@ -80,6 +80,7 @@ __all__ = [
     "IsolationEvent",
     "SensorEvent",
     "WindowResult",
+    "shipped_sensitivity",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -139,7 +140,7 @@ class DiagnosisStatus:
 
 
 @functools.cache
-def _shipped_sensitivity() -> SensitivityTable:
+def shipped_sensitivity() -> SensitivityTable:
     """The shipped fault sensitivity table, read once per process."""
     return load_sensitivity()
 
@@ -195,7 +196,7 @@ class Diagnoser:
         # the quantitative ranking: regressors fed like the residuals, window results kept
         self.ranking: RankingStage | None = None
         if ranking:
-            table = sensitivity if sensitivity is not None else _shipped_sensitivity()
+            table = sensitivity if sensitivity is not None else shipped_sensitivity()
             self.ranking = RankingStage(self.residuals, table, calibration, self.assembler.dt)
         self.isolator = IsolationStage(
             design.signatures, design.faults, self._rank if self.ranking is not None else None

@@ -107,6 +107,7 @@ SEPARATION_EPS = 0.1
 # The least relative accuracy the amplitude test (eq. 5) grants a table entry's mean
 # response (twice the entry's held-out tolerance where that is larger).
 MEAN_TOLERANCE = 0.3
+Z_MEAN = NormalDist().inv_cdf(1.0 - ALPHA / 2.0)  # the amplitude test's two-sided quantile
 BATCH = 5  # windows per batch
 MIN_NOISE_BATCHES = 8  # batches needed to estimate a residual's noise from the data
 SECANT_ITERATIONS = 3  # fixed-point steps of a probe bias's secant response
@@ -434,14 +435,13 @@ def _mean_agrees(
     nb, m = ev.z.shape
     p = pred.reshape(nb, m)
     idx = {r: j for j, r in enumerate(ev.residuals)}
-    z_crit = NormalDist().inv_cdf(1.0 - ALPHA / 2.0)
     for e in fs.entries:
         j = idx.get(e.residual)
         if j is None:
             continue
         mp, md = float(p[:, j].mean()), float(ev.z[:, j].mean())
         allow = max(2.0 * e.tolerance, MEAN_TOLERANCE) * abs(mp) + math.sqrt(3.0 * q[j])
-        allow += z_crit * math.sqrt(float(white[:, j].mean()) / nb)
+        allow += Z_MEAN * math.sqrt(float(white[:, j].mean()) / nb)
         if abs(mp - md) > allow:
             return False
     return True
